@@ -1,0 +1,82 @@
+"""The one exceptions module of dexik.
+
+Every error the library raises on purpose is a :class:`DexikError`. Subclasses also inherit the
+built-in exception a Python user would expect (``ConfigError`` is a ``ValueError``), so that
+``except ValueError`` keeps working. Messages name the value, what was expected and what is
+allowed; configuration errors also name the file, line, column and key path.
+"""
+
+from __future__ import annotations
+
+
+class DexikError(Exception):
+    """Base class of every error raised by dexik."""
+
+
+class ModelError(DexikError, ValueError):
+    """A kinematic model (chain, surface, contact, grasp) is malformed or used wrongly."""
+
+
+class SurfaceError(ModelError):
+    """A surface chart cannot give a Gauss frame (not orthogonal, degenerate tangents)."""
+
+
+class SingularityWarning(UserWarning):
+    """A representation singularity is near (XYZ Euler angles at theta2 = +-pi/2)."""
+
+
+class TaskError(DexikError, ValueError):
+    """A task is configured wrongly or produced rows of the wrong shape."""
+
+
+class NumericalError(DexikError, FloatingPointError):
+    """NaN or inf appeared in a Jacobian, a target, a QP matrix or a solution."""
+
+
+class SolverError(DexikError, RuntimeError):
+    """A resolution method or QP backend failed, or returned an answer that did not verify."""
+
+
+class BackendNotFoundError(SolverError, LookupError):
+    """A QP backend was asked for by name but is unknown or not installed."""
+
+
+class InfeasibleError(SolverError):
+    """A problem that must be met exactly (hard constraints with no relaxation) is infeasible."""
+
+
+class ConfigError(DexikError, ValueError):
+    """A configuration file or value is malformed.
+
+    ``path``, ``line`` and ``column`` (1-based) and ``key`` locate the problem when known.
+    """
+
+    def __init__(
+        self,
+        message: str,
+        *,
+        path: str | None = None,
+        line: int | None = None,
+        column: int | None = None,
+        key: str | None = None,
+    ) -> None:
+        self.path = path
+        self.line = line
+        self.column = column
+        self.key = key
+        self.reason = message
+        where = ""
+        if path is not None:
+            where = str(path)
+            if line is not None:
+                where += f":{line}"
+                if column is not None:
+                    where += f":{column}"
+            where += ": "
+        if key:
+            where += f"{key}: "
+        super().__init__(where + message)
+
+
+class SimulationError(DexikError, RuntimeError):
+    """A closed-loop run could not go on (closure lost, solver failure with no fallback)."""

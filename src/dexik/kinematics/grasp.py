@@ -1,0 +1,279 @@
+"""The grasp: hand + object + contacts (paper §II-B/C).
+
+The variables of the system are ``x = [q; eta_1; ...; eta_N]``: every joint of the hand, then the
+varying contact variables of each contact (contact.py). For each extended finger i the model gives
+
+- the object pose computed through finger i (``R_o,i``, ``o_o,i``; planar ``(x, y, phi)``);
+- the extended Jacobian ``J~_i = [J_i, J_eta_i]`` placed in the full width of ``x`` (the columns
+  of the joints that move fingertip i and of contact i's variables), so that eq. (9) reads
+  ``J~_i xdot = G_i^T v_o``;
+- ``G_i^T`` and the object-through-finger Jacobian ``J_o,i = G_i^-T J~_i`` (``v_o,i = J_o,i xdot``).
+
+Closure: the N object poses must coincide. ``closure_residuals`` returns the pose of the object
+through each finger i > 1 minus the one through finger 1 (planar: wrapped angle; spatial: the
+axis-angle of ``R_o,i R_o,1^T``).
+
+Classification (§II-C), at a state:
+
+- **redundant**: the null space of some ``J~_i`` (restricted to finger i's own columns) is non-trivial;
+- **indeterminate**: the null space of ``B`` is non-trivial, where ``B`` stacks, for every i, the rows
+  ``[0 .. -J_eta_i .. 0, G_i^T]`` over the unknowns ``(eta, v_o)``: object and contact motions with all
+  joints locked;
+- **counts**: with ``A = [J~_1 -G_1^T; ...; J~_N -G_N^T]`` over ``(xdot, v_o)``, the independent closure
+  constraints on ``x`` are ``rank(A) - m`` (the object twist absorbs m of the rank, G being full rank)
+  and the DOF (mobility of the variables) are ``n - (rank(A) - m)``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from dexik.exceptions import ModelError
+from dexik.kinematics.chain import Hand, HandKinematics
+from dexik.kinematics.contact import Contact, ContactState
+from dexik.spatial import rotation_log, wrap_angle
+
+FloatArray = NDArray[np.float64]
+
+RANK_TOL = 1e-9
+
+
+def _null_space(M: FloatArray, rtol: float = RANK_TOL) -> FloatArray:
+    """Orthonormal basis (columns) of the null space of M, by SVD with a relative cutoff."""
+    if M.size == 0:
+        return np.eye(M.shape[1])
+    _, s, Vt = np.linalg.svd(M)
+    tol = rtol * max(M.shape) * (s[0] if s.size else 0.0)
+    rank = int(np.sum(s > max(tol, 1e-300)))
+    return Vt[rank:].T.copy()
+
+
+def _rank(M: FloatArray, rtol: float = RANK_TOL) -> int:
+    return M.shape[1] - _null_space(M, rtol).shape[1]
+
+
+@dataclass
+class GraspState:
+    """The grasp evaluated at one state ``x``."""
+
+    x: FloatArray
+    hand: HandKinematics
+    contacts: list[ContactState]
+    J_extended: list[FloatArray]  # J~_i, each (m x n) in the full width
+    m: int
+
+    def object_pose_vector(self, i: int) -> FloatArray:
+        """Planar: (x, y, phi) through finger i. Spatial: (position(3), axis-angle of R(3))."""
+        cs = self.contacts[i]
+        if self.m == 3:
+            return np.array([cs.o_o[0], cs.o_o[1], cs.object_angle])
+        return np.concatenate([cs.o_o, rotation_log(cs.R_o)])
+
+    def stacked_jacobian(self) -> FloatArray:
+        return np.vstack(self.J_extended)
+
+
+@dataclass
+class GraspClassification:
+    """Counts and kinematic classification of §II-C; bases are columns."""
+
+    joints: int
+    contact_variables: int
+    variables: int
+    closure_constraints: int
+    dof: int
+    redundant: bool
+    indeterminate: bool
+    redundant_fingers: list[str] = field(default_factory=list)
+    finger_null_spaces: dict[str, FloatArray] = field(default_factory=dict)
+    indeterminate_basis: FloatArray = field(default_factory=lambda: np.zeros((0, 0)))
+
+    def as_dict(self) -> dict[str, object]:
+        return {
+            "joints": self.joints,
+            "contact_variables": self.contact_variables,
+            "variables": self.variables,
+            "closure_constraints": self.closure_constraints,
+            "dof": self.dof,
+            "redundant": self.redundant,
+            "indeterminate": self.indeterminate,
+            "redundant_fingers": list(self.redundant_fingers),
+            "finger_null_space_dims": {
+                k: int(v.shape[1]) for k, v in self.finger_null_spaces.items()
+            },
+            "indeterminate_dim": int(self.indeterminate_basis.shape[1]),
+        }
+
+
+class GraspModel:
+    """Hand, contacts and the object they hold. ``planar`` is taken from the surfaces."""
+
+    def __init__(self, hand: Hand, contacts: Sequence[Contact], *, name: str = "grasp") -> None:
+        if not contacts:
+            raise ModelError(f"grasp {name!r}: at least one contact is needed, got none")
+        self.name = name
+        self.hand = hand
+        self.contacts = tuple(contacts)
+        planar = {c.planar for c in self.contacts}
+        if len(planar) != 1:
+            raise ModelError(f"grasp {name!r}: contacts mix planar and spatial surfaces")
+        self.planar = planar.pop()
+        if self.planar and not hand.is_planar():
+            raise ModelError(
+                f"grasp {name!r}: the surfaces are planar but hand {hand.name!r} moves out of the "
+                "xy plane (revolute axes must be z, offsets in the plane)"
+            )
+        self.m = 3 if self.planar else 6
+        names: set[str] = set()
+        for c in self.contacts:
+            if c.name in names:
+                raise ModelError(f"grasp {name!r}: contact name {c.name!r} is used twice")
+            names.add(c.name)
+            if c.frame not in hand.frame_by_name:
+                raise ModelError(
+                    f"grasp {name!r}: contact {c.name!r} names fingertip frame {c.frame!r}, which "
+                    f"the hand does not have; frames: {list(hand.frame_by_name)}"
+                )
+        self.n_joints = hand.n_joints
+        offsets = [self.n_joints]
+        for c in self.contacts:
+            offsets.append(offsets[-1] + c.n_variables)
+        self.contact_slices = [slice(offsets[i], offsets[i + 1]) for i in range(len(self.contacts))]
+        self.n_variables = offsets[-1]
+        self.n_contact_variables = self.n_variables - self.n_joints
+        self.finger_columns: list[NDArray[np.intp]] = []
+        for c, sl in zip(self.contacts, self.contact_slices, strict=True):
+            joints = np.array(hand.frame_joints(c.frame), dtype=np.intp)
+            self.finger_columns.append(
+                np.concatenate([joints, np.arange(sl.start, sl.stop, dtype=np.intp)])
+            )
+        self.variable_names = hand.joint_names + [
+            name for c in self.contacts for name in c.variable_names()
+        ]
+
+    # -- state ---------------------------------------------------------------------------------
+    @property
+    def n_contacts(self) -> int:
+        return len(self.contacts)
+
+    def fingers_decoupled(self) -> bool:
+        """True when no two extended fingers share a variable (no shared joints)."""
+        seen: set[int] = set()
+        for cols in self.finger_columns:
+            s = set(cols.tolist())
+            if s & seen:
+                return False
+            seen |= s
+        return True
+
+    def initial_state(self, q: FloatArray) -> FloatArray:
+        """``[q; eta]`` with each contact's initial variables."""
+        q = self.hand.check_q(q)
+        return np.concatenate([q, *(c.initial_variables() for c in self.contacts)])
+
+    def check_x(self, x: FloatArray) -> FloatArray:
+        x = np.asarray(x, dtype=float)
+        if x.shape != (self.n_variables,):
+            raise ModelError(
+                f"grasp {self.name!r}: state has shape {x.shape}, expected ({self.n_variables},) = "
+                f"{self.n_joints} joints + {self.n_contact_variables} contact variables"
+            )
+        return x
+
+    def index(self, name: str) -> int:
+        try:
+            return self.variable_names.index(name)
+        except ValueError:
+            raise ModelError(
+                f"grasp {self.name!r}: unknown variable {name!r}; variables: {self.variable_names}"
+            ) from None
+
+    # -- kinematics ----------------------------------------------------------------------------
+    def evaluate(self, x: FloatArray) -> GraspState:
+        x = self.check_x(x)
+        kin = self.hand.forward(x[: self.n_joints])
+        states: list[ContactState] = []
+        J_ext: list[FloatArray] = []
+        for c, sl in zip(self.contacts, self.contact_slices, strict=True):
+            J6 = self.hand.frame_jacobian(c.frame, kin)
+            cs = c.evaluate(kin.frame_transforms[c.frame], J6, x[sl])
+            states.append(cs)
+            J = np.zeros((self.m, self.n_variables))
+            J[:, : self.n_joints] = cs.J_finger
+            J[:, sl] = cs.J_eta
+            J_ext.append(J)
+        return GraspState(x=x, hand=kin, contacts=states, J_extended=J_ext, m=self.m)
+
+    @staticmethod
+    def object_jacobian(cs: ContactState, J_ext: FloatArray) -> FloatArray:
+        """``J_o,i = G_i^-T J~_i``: the object twist seen through finger i, ``v_o,i = J_o,i xdot``."""
+        G_inv_T = cs.G_T.copy()
+        k = 2 if G_inv_T.shape[0] == 3 else 3  # linear rows; the rest is angular
+        G_inv_T[:k, k:] = -G_inv_T[:k, k:]
+        return G_inv_T @ J_ext
+
+    def closure_residuals(self, x: FloatArray) -> FloatArray:
+        """Object pose through finger i minus through finger 1, for i = 2..N: ((N-1) x m)."""
+        state = self.evaluate(x)
+        ref = state.contacts[0]
+        out = []
+        for cs in state.contacts[1:]:
+            if self.planar:
+                out.append(
+                    np.array([*(cs.o_o - ref.o_o), wrap_angle(cs.object_angle - ref.object_angle)])
+                )
+            else:
+                out.append(np.concatenate([cs.o_o - ref.o_o, rotation_log(cs.R_o @ ref.R_o.T)]))
+        return np.array(out).reshape(len(out), self.m)
+
+    def contact_thetas_for_pose(
+        self, q: FloatArray, object_rotation: FloatArray
+    ) -> list[FloatArray]:
+        """The theta of every contact that closes it for joints q and an object orientation."""
+        kin = self.hand.forward(q)
+        return [
+            c.theta_for_pose(kin.frame_transforms[c.frame], object_rotation, c.xi0)
+            for c in self.contacts
+        ]
+
+    # -- classification ------------------------------------------------------------------------
+    def classify(self, x: FloatArray) -> GraspClassification:
+        state = self.evaluate(x)
+        n, m, N = self.n_variables, self.m, self.n_contacts
+        finger_null: dict[str, FloatArray] = {}
+        for c, cols, J in zip(self.contacts, self.finger_columns, state.J_extended, strict=True):
+            finger_null[c.name] = _null_space(J[:, cols])
+        redundant_fingers = [k for k, v in finger_null.items() if v.shape[1] > 0]
+        A = np.zeros((N * m, n + m))
+        B = np.zeros((N * m, self.n_contact_variables + m))
+        for i, (cs, sl, J) in enumerate(
+            zip(state.contacts, self.contact_slices, state.J_extended, strict=True)
+        ):
+            rows = slice(i * m, (i + 1) * m)
+            A[rows, :n] = J
+            A[rows, n:] = -cs.G_T
+            B[rows, sl.start - self.n_joints : sl.stop - self.n_joints] = -cs.J_eta
+            B[rows, self.n_contact_variables :] = cs.G_T
+        constraints = _rank(A) - m
+        indeterminate_basis = _null_space(B)
+        return GraspClassification(
+            joints=self.n_joints,
+            contact_variables=self.n_contact_variables,
+            variables=n,
+            closure_constraints=constraints,
+            dof=n - constraints,
+            redundant=bool(redundant_fingers),
+            indeterminate=indeterminate_basis.shape[1] > 0,
+            redundant_fingers=redundant_fingers,
+            finger_null_spaces=finger_null,
+            indeterminate_basis=indeterminate_basis,
+        )
+
+
+def planar_angle(R: FloatArray) -> float:
+    return math.atan2(float(R[1, 0]), float(R[0, 0]))

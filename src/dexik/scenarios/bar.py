@@ -1,0 +1,58 @@
+"""The paper's bimanual bar case study (``CASE_STUDY.md``), built in Python.
+
+Two planar grippers A (base (-1.8, 2.2)) and B (base (1.8, 2.2)), each with branch 1 (3 joints,
+tip on the bar's smooth top face, point contact without friction) and branch 2 (4 joints, tip on
+the rough bottom face, hard finger), unit links; bar thickness 0.1, length 1.6; object frame on the
+bar's mid-line. State: ``[qA1..qA7, qB1..qB7, theta_1, xi_1, theta_2, theta_3, xi_3, theta_4]``.
+The YAML file ``configs/bar_clik_primary.yaml`` describes the same system; the tests check both agree.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from dexik.kinematics.chain import Frame, Hand, Joint, planar_chain
+from dexik.kinematics.contact import Contact
+from dexik.kinematics.grasp import GraspModel
+from dexik.kinematics.surface import bar_face
+
+LINK = 1.0
+HALF_THICKNESS = 0.05
+HALF_LENGTH = 0.8
+BASE_A = (-1.8, 2.2)
+BASE_B = (1.8, 2.2)
+Q0_A = [-0.7729573036, -1.4216647161, 1.5, -2.3, 0.5077761956, 0.6, 1.6042680558]
+Q0_B = [-2.5547534900, 0.5025506578, -0.3, -1.6, -0.3391175172, -0.4, -1.2157220721]
+THETA0 = {"1": 0.6946220197, "2": 2.7295484022, "3": 2.3522028322, "4": 0.4132469357}
+XI0 = {"1": -0.1, "2": -0.6, "3": 0.6, "4": 0.6}
+OBJECT_POSE0 = np.array([-0.8, 0.0, 0.0])
+
+
+def bar_hand() -> Hand:
+    joints: list[Joint] = []
+    frames: list[Frame] = []
+    for g, base, tips in (("A", BASE_A, ("tip1", "tip2")), ("B", BASE_B, ("tip3", "tip4"))):
+        j, f = planar_chain([f"q{g}{k}" for k in (1, 2, 3)], [LINK] * 3, base=base, tip=tips[0])
+        joints += j
+        frames += f
+        j, f = planar_chain([f"q{g}{k}" for k in (4, 5, 6, 7)], [LINK] * 4, base=base, tip=tips[1])
+        joints += j
+        frames += f
+    return Hand(joints, frames, name="bimanual_grippers")
+
+
+def bar_grasp() -> GraspModel:
+    top = bar_face(HALF_THICKNESS, "top", half_length=HALF_LENGTH)
+    bottom = bar_face(HALF_THICKNESS, "bottom", half_length=HALF_LENGTH)
+    spec = (
+        ("1", "tip1", top, "point"),
+        ("2", "tip2", bottom, "hard"),
+        ("3", "tip3", top, "point"),
+        ("4", "tip4", bottom, "hard"),
+    )
+    contacts = [Contact(n, f, s, k, xi=XI0[n], theta=THETA0[n]) for n, f, s, k in spec]
+    return GraspModel(bar_hand(), contacts, name="bimanual_bar")
+
+
+def bar_initial_state(model: GraspModel) -> np.ndarray:
+    return model.initial_state(np.array(Q0_A + Q0_B))
