@@ -1,0 +1,83 @@
+"""Distance between two contacts (case-study task b: tips 1 and 3 at least 0.3 apart).
+
+``ContactDistanceTask``: along a straight face both tips lie on, the distance is the difference of
+their chart coordinates, ``d = xi_b - xi_a`` (signed, as the paper's Fig. 8 plots d13) or
+``|xi_b - xi_a|`` (``absolute=True``, the CLIK task b of ``CASE_STUDY.md``), with
+``J = s (e_xi_b - e_xi_a)^T``, ``s = sign(xi_b - xi_a)`` when absolute.
+
+``FingertipDistanceTask``: the Euclidean distance of two fingertip frames,
+``d = ||p_a - p_b||``, ``J = (p_a - p_b)^T (J_P,a - J_P,b) / d`` (hand joints only).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from dexik.exceptions import TaskError
+from dexik.kinematics.grasp import GraspModel
+from dexik.tasks.task import FloatArray, FunctionTask, TaskContext, selection_rows
+
+
+class ContactDistanceTask(FunctionTask):
+    def __init__(
+        self, a: str, b: str, *, absolute: bool = False, name: str | None = None, **kwargs: Any
+    ) -> None:
+        super().__init__(name or f"distance_{a}_{b}", **kwargs)
+        self.a, self.b, self.absolute = a, b, absolute
+        self._D: FloatArray | None = None
+
+    def bind(self, model: GraspModel) -> None:
+        names = []
+        for c in (self.a, self.b):
+            matches = [v for v in model.variable_names if v in (f"xi_{c}", f"u_{c}")]
+            if not matches:
+                contacts = [k.name for k in model.contacts if k.n_xi]
+                raise TaskError(
+                    f"task {self.name!r}: contact {c!r} has no sliding coordinate xi (only point "
+                    f"contacts without friction slide); sliding contacts: {contacts}"
+                )
+            names.append(matches[0])
+        idx, S = selection_rows(model, names, self.name)
+        self._idx = idx
+        self._D = S[1] - S[0]
+
+    def function(self, ctx: TaskContext) -> tuple[FloatArray, FloatArray]:
+        if self._D is None:
+            self.bind(ctx.model)
+        assert self._D is not None
+        d = float(ctx.x[self._idx[1]] - ctx.x[self._idx[0]])
+        if self.absolute:
+            s = 1.0 if d >= 0 else -1.0
+            return np.array([abs(d)]), (s * self._D).reshape(1, -1)
+        return np.array([d]), self._D.reshape(1, -1)
+
+
+class FingertipDistanceTask(FunctionTask):
+    def __init__(
+        self, frame_a: str, frame_b: str, *, name: str | None = None, **kwargs: Any
+    ) -> None:
+        super().__init__(name or f"distance_{frame_a}_{frame_b}", **kwargs)
+        self.frame_a, self.frame_b = frame_a, frame_b
+
+    def bind(self, model: GraspModel) -> None:
+        for f in (self.frame_a, self.frame_b):
+            if f not in model.hand.frame_by_name:
+                raise TaskError(
+                    f"task {self.name!r}: unknown frame {f!r}; frames: {list(model.hand.frame_by_name)}"
+                )
+
+    def function(self, ctx: TaskContext) -> tuple[FloatArray, FloatArray]:
+        hand, kin = ctx.model.hand, ctx.state.hand
+        k = 2 if ctx.model.planar else 3
+        pa = kin.frame_transforms[self.frame_a][:k, 3]
+        pb = kin.frame_transforms[self.frame_b][:k, 3]
+        diff = pa - pb
+        d = float(np.linalg.norm(diff))
+        J = np.zeros((1, ctx.model.n_variables))
+        if d > 1e-12:
+            Ja = hand.frame_jacobian(self.frame_a, kin)[:k]
+            Jb = hand.frame_jacobian(self.frame_b, kin)[:k]
+            J[0, : ctx.model.n_joints] = diff @ (Ja - Jb) / d
+        return np.array([d]), J

@@ -1,0 +1,97 @@
+"""The main task: the object pose along a desired trajectory, through every extended finger.
+
+For each finger i (eq. 10 stacked over the fingers, centralized form):
+
+    J~_i xdot = G_i^T (v_d + K e_o,i),       e_o,i = x_d - x_o,i
+
+where ``x_o,i`` is the object pose computed through finger i (grasp.py) and ``e_o,i`` the pose
+error (planar: ``[x_d - x, y_d - y, wrap(phi_d - phi)]``; spatial: ``[p_d - p; log(R_d R^T)]``,
+axis-angle). The rows are the four fingers' closure equations stacked (``N m`` rows); each finger
+is also a ``block`` (its rows, its columns) so that the paper's decentralized per-finger loops can
+solve them one by one. ``feedforward = G_i^T v_d``, ``feedback = G_i^T K e_o,i`` (the transpose
+scheme, eq. 12, uses only the latter).
+"""
+
+from __future__ import annotations
+
+from typing import cast
+
+import numpy as np
+
+from dexik.exceptions import TaskError
+from dexik.kinematics.grasp import GraspModel
+from dexik.spatial import pose_error_planar, pose_error_spatial
+from dexik.tasks.rows import TaskRows
+from dexik.tasks.task import FloatArray, Task, TaskContext
+from dexik.trajectory import Trajectory
+
+
+class ObjectPoseTask(Task):
+    """Track ``trajectory`` with gain ``K`` (scalar, or the diagonal of K, m entries)."""
+
+    def __init__(
+        self, trajectory: Trajectory, *, gain: float | FloatArray = 100.0, name: str = "object_pose"
+    ) -> None:
+        self.name = name
+        self.trajectory = trajectory
+        self.K = np.atleast_1d(np.asarray(gain, dtype=float))
+        if np.any(self.K < 0) or not np.all(np.isfinite(self.K)):
+            raise TaskError(f"task {name!r}: gain {gain!r} must be finite and >= 0")
+        self._blocks: tuple[tuple[np.ndarray, np.ndarray], ...] | None = None
+
+    def bind(self, model: GraspModel) -> None:
+        if self.trajectory.planar != model.planar:
+            kind = "planar" if model.planar else "spatial"
+            raise TaskError(
+                f"task {self.name!r}: the trajectory is {'planar' if self.trajectory.planar else 'spatial'} "
+                f"but the grasp is {kind}"
+            )
+        if self.K.size not in (1, model.m):
+            raise TaskError(
+                f"task {self.name!r}: gain has {self.K.size} entries, expected 1 or {model.m}"
+            )
+        m = model.m
+        self._blocks = tuple(
+            (np.arange(i * m, (i + 1) * m, dtype=np.intp), cols)
+            for i, cols in enumerate(model.finger_columns)
+        )
+
+    def errors(self, ctx: TaskContext) -> FloatArray:
+        """Pose error of the object through every finger, (N x m)."""
+        return self._errors(ctx, self.trajectory.sample(ctx.t)[0])
+
+    def _errors(self, ctx: TaskContext, pose_d: object) -> FloatArray:
+        out = []
+        for cs in ctx.state.contacts:
+            if ctx.model.planar:
+                current = np.array([cs.o_o[0], cs.o_o[1], cs.object_angle])
+                out.append(pose_error_planar(np.asarray(pose_d), current))
+            else:
+                p_d, R_d = cast(tuple[FloatArray, FloatArray], pose_d)
+                out.append(pose_error_spatial(p_d, R_d, cs.o_o, cs.R_o))
+        return np.array(out)
+
+    def rows(self, ctx: TaskContext) -> TaskRows:
+        if self._blocks is None:
+            self.bind(ctx.model)
+        pose_d, v_d = self.trajectory.sample(ctx.t)
+        E = self._errors(ctx, pose_d)
+        ff, fb = [], []
+        for cs, e in zip(ctx.state.contacts, E, strict=True):
+            ff.append(cs.G_T @ v_d)
+            fb.append(cs.G_T @ (self.K * e))
+        norms = np.linalg.norm(E, axis=1)
+        return TaskRows(
+            self.name,
+            ctx.state.stacked_jacobian(),
+            "equality",
+            feedforward=np.concatenate(ff),
+            feedback=np.concatenate(fb),
+            error=E.reshape(-1),
+            info={"mean_error_norm": float(np.mean(norms)), "max_error_norm": float(np.max(norms))},
+            blocks=self._blocks,
+        )
+
+    def signals(self, ctx: TaskContext) -> dict[str, float]:
+        norms = np.linalg.norm(self.errors(ctx), axis=1)
+        return {"pose_error": float(np.mean(norms))}

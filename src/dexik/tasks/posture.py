@@ -1,0 +1,24 @@
+"""Posture: named variables towards reference values, ``J = S`` (selection), ``e = x_ref - S x``."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from dexik.kinematics.grasp import GraspModel
+from dexik.tasks.task import FloatArray, FunctionTask, TaskContext, selection_rows
+
+
+class PostureTask(FunctionTask):
+    def __init__(self, variables: list[str], *, name: str = "posture", **kwargs: Any) -> None:
+        super().__init__(name, **kwargs)
+        self.variables = list(variables)
+        self._S: FloatArray | None = None
+
+    def bind(self, model: GraspModel) -> None:
+        self._idx, self._S = selection_rows(model, self.variables, self.name)
+
+    def function(self, ctx: TaskContext) -> tuple[FloatArray, FloatArray]:
+        if self._S is None:
+            self.bind(ctx.model)
+        assert self._S is not None
+        return ctx.x[self._idx].copy(), self._S

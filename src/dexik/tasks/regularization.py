@@ -1,0 +1,71 @@
+"""Regularization and rate bounds.
+
+``RegularizationTask``: ``W^(1/2) xdot = 0`` at the lowest level (the minimum weighted norm among
+the remaining solutions). ``RateBoundsTask``: the hard top level ``|xdot_k| <= r_k`` for every joint
+(rad/s or m/s) and contact variable (``CASE_STUDY.md``: ``r = 0.5`` for all), ``J = I``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+import numpy as np
+
+from dexik.exceptions import TaskError
+from dexik.kinematics.grasp import GraspModel
+from dexik.tasks.rows import TaskRows
+from dexik.tasks.task import FloatArray, Task, TaskContext
+
+
+class RegularizationTask(Task):
+    def __init__(self, *, name: str = "regularization", weight: float = 1.0) -> None:
+        self.name = name
+        self.weight = weight
+        self._I: FloatArray | None = None
+
+    def bind(self, model: GraspModel) -> None:
+        self._I = np.eye(model.n_variables)
+
+    def rows(self, ctx: TaskContext) -> TaskRows:
+        if self._I is None:
+            self.bind(ctx.model)
+        assert self._I is not None
+        n = self._I.shape[0]
+        return TaskRows(self.name, self._I, "equality", feedforward=np.zeros(n), weight=self.weight)
+
+
+class RateBoundsTask(Task):
+    """``|xdot_k| <= limit`` (default for all variables), with per-variable overrides by name."""
+
+    def __init__(
+        self,
+        *,
+        limit: float = 0.5,
+        per_variable: Mapping[str, float] | None = None,
+        name: str = "rate_bounds",
+    ) -> None:
+        if not limit > 0:
+            raise TaskError(f"task {name!r}: limit {limit} must be > 0")
+        self.name = name
+        self.limit = float(limit)
+        self.per_variable = dict(per_variable or {})
+        self._bounds: FloatArray | None = None
+
+    def bind(self, model: GraspModel) -> None:
+        b = np.full(model.n_variables, self.limit)
+        for k, v in self.per_variable.items():
+            if k not in model.variable_names:
+                raise TaskError(
+                    f"task {self.name!r}: unknown variable {k!r}; variables: {model.variable_names}"
+                )
+            if not v > 0:
+                raise TaskError(f"task {self.name!r}: limit for {k!r} is {v}, expected > 0")
+            b[model.variable_names.index(k)] = v
+        self._bounds = b
+        self._I = np.eye(model.n_variables)
+
+    def rows(self, ctx: TaskContext) -> TaskRows:
+        if self._bounds is None:
+            self.bind(ctx.model)
+        assert self._bounds is not None
+        return TaskRows(self.name, self._I, "inequality", lower=-self._bounds, upper=self._bounds)

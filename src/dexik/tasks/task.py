@@ -1,0 +1,193 @@
+"""The task protocol shared by every resolution method, and the evaluation context.
+
+A task evaluated in a :class:`TaskContext` yields :class:`~dexik.tasks.rows.TaskRows`: its Jacobian
+over all variables ``x = [q; eta]`` and either a target velocity (equality) or bounds
+(inequality). Sign convention: ``e = x_d - x`` and an equality asks ``J xdot = xdot_d + K e``.
+
+Most tasks of the case study are functions ``g(x)`` of the variables with a Jacobian ``J_g``
+(:class:`FunctionTask`). Such a task is used in one of two modes:
+
+- ``track`` (CLIK secondary tasks, HQP equalities): ``J_g xdot = k(v) (g_ref - g)``, the gain ``k``
+  a law of a task variable ``v`` (the value ``g``, ``|g|`` or the error norm ``||g_ref - g||``),
+  optionally gated by a threshold with hysteresis; the task is *active* when its gain is > 0
+  (an inactive task takes no part in the projectors, eq. 13);
+- ``bound`` (HQP hard inequalities): ``g_min <= g <= g_max`` written at velocity level as a
+  damper, ``gamma (g_min - g)/dt <= J_g xdot <= gamma (g_max - g)/dt`` with ``0 < gamma <= 1``, so
+  that an explicit Euler step of ``dt`` cannot cross the bound (``CASE_STUDY.md``).
+"""
+
+from __future__ import annotations
+
+import math
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+from numpy.typing import NDArray
+
+from dexik.exceptions import TaskError
+from dexik.kinematics.grasp import GraspModel, GraspState
+from dexik.tasks.activation import Constant, GainLaw, Threshold, ThresholdState
+from dexik.tasks.rows import TaskRows
+
+FloatArray = NDArray[np.float64]
+Mode = Literal["track", "bound"]
+GainInput = Literal["value", "abs", "error_norm"]
+
+
+@dataclass
+class TaskContext:
+    """What a task may read at one step: the model, its evaluation at ``x``, time and step."""
+
+    model: GraspModel
+    state: GraspState
+    t: float
+    dt: float
+    #: False for intermediate evaluations (RK4 stages): per-run state (hysteresis) is not advanced
+    commit: bool = True
+
+    @property
+    def x(self) -> FloatArray:
+        return self.state.x
+
+
+class Task(ABC):
+    """Base of every task: a name and ``rows(ctx)``; ``reset()`` clears per-run state."""
+
+    name: str
+
+    @abstractmethod
+    def rows(self, ctx: TaskContext) -> TaskRows:
+        """The task's rows at this context."""
+
+    def reset(self) -> None:  # noqa: B027 - optional hook
+        """Forget per-run state (threshold hysteresis)."""
+
+    def bind(self, model: GraspModel) -> None:  # noqa: B027 - optional hook
+        """Resolve names (variables, contacts) against the model; raise TaskError if unknown."""
+
+    def signals(self, ctx: TaskContext) -> dict[str, float]:
+        """Named scalar values for the time-history log."""
+        return {}
+
+
+class FunctionTask(Task):
+    """A task on a function ``g(x)`` (dimension ``dim``), in ``track`` or ``bound`` mode."""
+
+    def __init__(
+        self,
+        name: str,
+        *,
+        mode: Mode = "track",
+        reference: float | FloatArray = 0.0,
+        gain: GainLaw | None = None,
+        gain_input: GainInput = "value",
+        threshold: Threshold | None = None,
+        lower: float | None = None,
+        upper: float | None = None,
+        gamma: float = 0.5,
+        weight: float = 1.0,
+    ) -> None:
+        self.name = name
+        if mode not in ("track", "bound"):
+            raise TaskError(f"task {name!r}: mode {mode!r} is not one of ['track', 'bound']")
+        if gain_input not in ("value", "abs", "error_norm"):
+            raise TaskError(
+                f"task {name!r}: gain_input {gain_input!r} is not one of ['value', 'abs', 'error_norm']"
+            )
+        self.mode: Mode = mode
+        self.reference = np.atleast_1d(np.asarray(reference, dtype=float))
+        self.gain = Constant(1.0) if gain is None else gain
+        self.gain_input: GainInput = gain_input
+        self.threshold = threshold
+        self._threshold_state: ThresholdState | None = (
+            None if threshold is None else threshold.new_state()
+        )
+        if mode == "bound":
+            if lower is None and upper is None:
+                raise TaskError(f"task {name!r}: a bound needs 'lower' or 'upper' (or both)")
+            if lower is not None and upper is not None and lower > upper:
+                raise TaskError(f"task {name!r}: lower {lower} is above upper {upper}")
+            if not 0.0 < gamma <= 1.0 or not math.isfinite(gamma):
+                raise TaskError(f"task {name!r}: gamma {gamma} must be in (0, 1]")
+        self.lower = -math.inf if lower is None else float(lower)
+        self.upper = math.inf if upper is None else float(upper)
+        self.gamma = float(gamma)
+        self.weight = float(weight)
+        self._last_value: FloatArray | None = None
+
+    @abstractmethod
+    def function(self, ctx: TaskContext) -> tuple[FloatArray, FloatArray]:
+        """``(g, J_g)``: the value (dim,) and its Jacobian (dim x n) over all variables."""
+
+    def reset(self) -> None:
+        if self.threshold is not None:
+            self._threshold_state = self.threshold.new_state()
+
+    def _gain_variable(self, g: FloatArray, e: FloatArray) -> float:
+        if self.gain_input == "error_norm":
+            return float(np.linalg.norm(e))
+        if self.gain_input == "abs":
+            return float(np.linalg.norm(g))
+        return float(g[0]) if g.size == 1 else float(np.linalg.norm(g))
+
+    def rows(self, ctx: TaskContext) -> TaskRows:
+        g, J = self.function(ctx)
+        if self.mode == "bound":
+            dt = ctx.dt
+            lo = (
+                np.full(g.shape, -np.inf)
+                if math.isinf(self.lower)
+                else self.gamma * (self.lower - g) / dt
+            )
+            hi = (
+                np.full(g.shape, np.inf)
+                if math.isinf(self.upper)
+                else self.gamma * (self.upper - g) / dt
+            )
+            return TaskRows(
+                self.name, J, "inequality", lower=lo, upper=hi, weight=self.weight, error=g.copy()
+            )
+        e = self.reference - g
+        v = self._gain_variable(g, e)
+        k = float(self.gain(v))
+        if self.threshold is not None and self._threshold_state is not None:
+            if ctx.commit:
+                on = self.threshold.update(self._threshold_state, v)
+            else:
+                on = self.threshold.next_active(self._threshold_state.active, v)
+            k = k if on else 0.0
+        return TaskRows(
+            self.name,
+            J,
+            "equality",
+            feedforward=np.zeros(g.shape),
+            feedback=k * e,
+            weight=self.weight,
+            gain=k,
+            active=k > 0.0,
+            error=e,
+            info={"value": v},
+        )
+
+    def signals(self, ctx: TaskContext) -> dict[str, float]:
+        g, _ = self.function(ctx)
+        return {f"{self.name}.value": float(g[0]) if g.size == 1 else float(np.linalg.norm(g))}
+
+
+def selection_rows(
+    model: GraspModel, names: list[str], owner: str
+) -> tuple[NDArray[np.intp], FloatArray]:
+    """Indices of named variables and the matrix selecting them (len(names) x n)."""
+    idx = []
+    for name in names:
+        if name not in model.variable_names:
+            raise TaskError(
+                f"task {owner!r}: unknown variable {name!r}; variables of {model.name!r}: "
+                f"{model.variable_names}"
+            )
+        idx.append(model.variable_names.index(name))
+    S = np.zeros((len(idx), model.n_variables))
+    S[np.arange(len(idx)), idx] = 1.0
+    return np.array(idx, dtype=np.intp), S
