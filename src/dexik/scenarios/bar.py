@@ -9,12 +9,23 @@ The YAML file ``configs/bar_clik_primary.yaml`` describes the same system; the t
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from dexik.kinematics.chain import Frame, Hand, Joint, planar_chain
 from dexik.kinematics.contact import Contact
 from dexik.kinematics.grasp import GraspModel
 from dexik.kinematics.surface import bar_face
+from dexik.simulate import Signal
+from dexik.tasks.activation import Saturating, SmoothStep
+from dexik.tasks.centering import CenteringTask
+from dexik.tasks.distance import ContactDistanceTask
+from dexik.tasks.joint_limit import JointLimitTask
+from dexik.tasks.object_pose import ObjectPoseTask
+from dexik.tasks.regularization import RateBoundsTask
+from dexik.tasks.task import Task
+from dexik.trajectory import bimanual_bar_trajectory
 
 LINK = 1.0
 HALF_THICKNESS = 0.05
@@ -56,3 +67,66 @@ def bar_grasp() -> GraspModel:
 
 def bar_initial_state(model: GraspModel) -> np.ndarray:
     return model.initial_state(np.array(Q0_A + Q0_B))
+
+
+# --- the task stacks of CASE_STUDY.md ----------------------------------------------------------
+Q_ON = math.pi / 2 - 0.10
+SIGNALS = {
+    "q3": {"qA3": 1.0},
+    "d13": {"xi_3": 1.0, "xi_1": -1.0},
+    "xi1": {"xi_1": 1.0},
+    "xi3": {"xi_3": 1.0},
+}
+
+
+def bar_signals() -> list[Signal]:
+    return [Signal(name, coef) for name, coef in SIGNALS.items()]
+
+
+def bar_clik_levels(*, secondary: bool, gain: float = 100.0) -> list[list[Task]]:
+    """Main task (K = 100 I), and with ``secondary`` the tasks a > b > c of eq. (13).
+
+    The transpose scheme (eq. 12) needs a smaller K: explicit Euler of ``xdot = J^T K e`` is
+    stable only for ``dt K sigma_max(J)^2 < 2`` (sigma_max ~ 3 here)."""
+    levels: list[list[Task]] = [[ObjectPoseTask(bimanual_bar_trajectory(), gain=gain)]]
+    if secondary:
+        levels += [
+            [
+                JointLimitTask(
+                    "qA3",
+                    name="a_joint_limit",
+                    reference=Q_ON,
+                    gain=SmoothStep(10, start=Q_ON, width=0.08),
+                )
+            ],
+            [
+                ContactDistanceTask(
+                    "1",
+                    "3",
+                    name="b_collision",
+                    absolute=True,
+                    reference=0.40,
+                    gain=SmoothStep(20, start=0.40, width=0.10, direction="below"),
+                )
+            ],
+            [
+                CenteringTask(
+                    ["1", "3"], ["2", "4"], name="c_centering", gain=Saturating(10, width=0.2)
+                )
+            ],
+        ]
+    return levels
+
+
+def bar_hqp_levels() -> list[list[Task]]:
+    """Hard rate bounds; main task; q3 <= pi/2 and d13 >= 0.3 as hard inequalities; centering;
+    regularization (``CASE_STUDY.md``, the hierarchical-QP version)."""
+    return [
+        [RateBoundsTask(limit=0.5, name="rate_bounds")],
+        [ObjectPoseTask(bimanual_bar_trajectory(), gain=100.0)],
+        [
+            JointLimitTask("qA3", name="a_joint_limit", mode="bound", upper=math.pi / 2, gamma=0.5),
+            ContactDistanceTask("1", "3", name="b_collision", mode="bound", lower=0.3, gamma=0.5),
+        ],
+        [CenteringTask(["1", "3"], ["2", "4"], name="c_centering", gain=Saturating(10, width=0.2))],
+    ]

@@ -1,0 +1,89 @@
+"""The paper's four claims for the CLIK resolution, over the full 44 s of the case study.
+
+Runs at dt = 10 ms (CASE_STUDY.md: 10 ms must give the same curves as 1 ms to about three
+decimals; the 1 ms runs live in benchmarks/). Each run takes a few seconds.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from dexik.scenarios.bar import bar_clik_levels, bar_grasp, bar_initial_state, bar_signals
+from dexik.simulate import Controller, TimeHistory, simulate
+from dexik.solvers.nullspace import ClikSolver
+
+
+def _run(
+    secondary: bool, *, dt: float = 0.01, duration: float = 44.0, inverse: str = "pinv", gain: float = 100.0
+) -> TimeHistory:
+    model = bar_grasp()
+    levels = bar_clik_levels(secondary=secondary, gain=gain)
+    controller = Controller(model, levels, ClikSolver(inverse, "augmented"))
+    return simulate(controller, bar_initial_state(model), duration=duration, dt=dt, signals=bar_signals())
+
+
+@pytest.fixture(scope="module")
+def runs() -> dict[str, TimeHistory]:
+    return {"without": _run(False), "with": _run(True)}
+
+
+def test_runs_complete_and_keep_the_closure(runs: dict[str, TimeHistory]) -> None:
+    model = bar_grasp()
+    for h in runs.values():
+        assert h.failure is None and h.steps == 4401
+        assert np.max(np.abs(model.closure_residuals(h.states[-1]))) < 1e-6
+
+
+def test_main_task_is_unaffected_at_velocity_level(runs: dict[str, TimeHistory]) -> None:
+    for h in runs.values():
+        assert np.nanmax(h.residuals["residual.level0"]) < 1e-9
+
+
+def test_fig6_pose_error_same_with_and_without_secondary_tasks(runs: dict[str, TimeHistory]) -> None:
+    a, b = runs["without"].residuals["pose_error"], runs["with"].residuals["pose_error"]
+    assert np.nanmax(a) < 1e-4 and np.nanmax(b) < 1e-4  # tracking error of the K = 100 loop
+    # in discrete time they differ by the integration error only: second order terms of Euler
+    assert np.nanmax(np.abs(a - b)) < 5e-5
+
+
+def test_fig7_joint_limit(runs: dict[str, TimeHistory]) -> None:
+    assert runs["without"].signals["q3"].max() > math.pi / 2 + 0.2
+    assert runs["with"].signals["q3"].max() < math.pi / 2
+
+
+def test_fig8_tip_distance(runs: dict[str, TimeHistory]) -> None:
+    assert runs["without"].signals["d13"].min() < 0.0  # tips 1 and 3 cross
+    assert runs["with"].signals["d13"].min() > 0.3
+
+
+def test_fig9_contacts_stay_near_the_middle_with_secondary_tasks(runs: dict[str, TimeHistory]) -> None:
+    spread = {k: np.max(np.abs(h.signals["xi3"] - 0.0)) for k, h in runs.items()}
+    assert runs["without"].signals["xi3"].min() < -0.3  # contact 3 slides far along the bar
+    final = runs["with"]
+    assert abs(final.signals["xi1"][-1]) < 0.3 and abs(final.signals["xi3"][-1]) < 0.3
+    assert spread["with"] <= 0.6 + 1e-12
+
+
+def test_integration_error_shrinks_with_dt() -> None:
+    """The difference between the runs with and without secondary tasks is integration error:
+    halving dt must shrink it (first 12 s: the line and the start of the arc)."""
+    diffs = []
+    for dt in (0.01, 0.005):
+        a = _run(False, dt=dt, duration=12.0).residuals["pose_error"]
+        b = _run(True, dt=dt, duration=12.0).residuals["pose_error"]
+        diffs.append(float(np.nanmax(np.abs(a - b))))
+    assert diffs[1] < 0.75 * diffs[0]
+
+
+def test_transpose_scheme_tracks_with_a_lag_and_diverges_when_dt_k_is_too_large() -> None:
+    """Eq. (12) has no feed-forward: it lags the moving reference, with an error of order
+    v / (K sigma^2); explicit Euler of it is stable only for dt K sigma_max^2 < 2."""
+    h = _run(False, duration=6.0, inverse="transpose", gain=10.0)
+    assert h.failure is None
+    pe = h.residuals["pose_error"]
+    assert np.nanmax(pe) < 0.05 and pe[100] < 1e-9  # at rest during the first pause
+    unstable = _run(False, duration=3.0, inverse="transpose", gain=100.0)  # dt K sigma^2 ~ 9
+    assert np.nanmax(unstable.residuals["pose_error"]) > 1.0
