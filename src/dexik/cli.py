@@ -1,2 +1,288 @@
-def main() -> int:
+"""The ``dexik`` command line: ``run``, ``compare``, ``inspect``, ``plot``, ``schema``.
+
+Exit codes: 0 success; 1 the run failed (its results up to the failure are written); 2 bad
+configuration or arguments (one line naming file:line:column and key); 130 interrupted.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import math
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any, TextIO
+
+import numpy as np
+
+from dexik.exceptions import ConfigError, DexikError
+
+log = logging.getLogger("dexik")
+
+
+class Progress:
+    """A one-line progress bar on a terminal, shown only for runs longer than ~2 s."""
+
+    def __init__(self, label: str, stream: TextIO | None = None) -> None:
+        self.label = label
+        self.stream = stream if stream is not None else sys.stderr
+        self.enabled = bool(getattr(self.stream, "isatty", lambda: False)())
+        self.start = time.perf_counter()
+        self.last = 0.0
+
+    def __call__(self, done: int, total: int) -> None:
+        if not self.enabled or total <= 0:
+            return
+        now = time.perf_counter()
+        if now - self.start < 2.0 or (now - self.last < 0.2 and done < total):
+            return
+        self.last = now
+        frac = done / total
+        bar = "#" * int(30 * frac)
+        eta = (now - self.start) * (1 - frac) / max(frac, 1e-9)
+        self.stream.write(f"\r{self.label} [{bar:<30}] {100 * frac:5.1f}%  eta {eta:5.1f}s")
+        if done >= total:
+            self.stream.write("\n")
+        self.stream.flush()
+
+
+def _out_dir(arg: str | None, name: str) -> Path:
+    return Path(arg) if arg else Path("runs") / name
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from dexik.config.build import load_experiment
+    from dexik.experiment import run_experiment
+
+    exp = load_experiment(
+        args.config, overrides=args.set or (), figures=False if args.no_figures else None
+    )
+    out = _out_dir(args.out, exp.name)
+    history, metrics = run_experiment(exp, out, progress=Progress(exp.name))
+    print(_summary(exp.name, metrics, out))
+    if history.failure is not None:
+        print(f"dexik: run {exp.name!r} failed: {history.failure}", file=sys.stderr)
+        return 1
     return 0
+
+
+def _summary(name: str, m: dict[str, Any], out: Path) -> str:
+    sig = ", ".join(f"{k} [{v['min']:.4f}, {v['max']:.4f}]" for k, v in m["signals"].items())
+    pe = m["pose_error"]["max"]
+    t = m["timing"]
+    return (
+        f"{name}: {m['steps']} steps, {m['method']}/{m['backend']}, pose error max "
+        f"{pe if pe is None else f'{pe:.3g}'}, step median {t['step_median_us']:.0f} us, "
+        f"total {t['total_s']:.2f} s; {sig} -> {out}"
+    )
+
+
+def cmd_compare(args: argparse.Namespace) -> int:
+    from dexik.config.build import load_experiment
+    from dexik.experiment import run_experiment
+
+    exps = [
+        load_experiment(c, overrides=args.set or (), figures=False if args.no_figures else None)
+        for c in args.configs
+    ]
+    names = [e.name for e in exps]
+    if len(set(names)) != len(names):
+        raise ConfigError(
+            f"compare: two configurations have the same name ({names}); names must differ"
+        )
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    histories = {}
+    metrics = {}
+    failed = False
+    for exp in exps:
+        history, m = run_experiment(exp, out / exp.name, progress=Progress(exp.name))
+        print(_summary(exp.name, m, out / exp.name))
+        histories[exp.name] = history
+        metrics[exp.name] = m
+        failed |= history.failure is not None
+    (out / "comparison.md").write_text(comparison_table(metrics))
+    if not args.no_figures:
+        from dexik import plots
+
+        plots.plot_comparison(histories, out, model=exps[0].model, trajectory=exps[0].trajectory)
+    print(f"comparison -> {out / 'comparison.md'}")
+    return 1 if failed else 0
+
+
+def comparison_table(metrics: dict[str, dict[str, Any]]) -> str:
+    """A markdown table of the metrics of several runs, side by side."""
+    names = list(metrics)
+    rows: list[tuple[str, list[str]]] = []
+
+    def fmt(v: Any) -> str:
+        if v is None:
+            return "-"
+        if isinstance(v, float):
+            return f"{v:.4g}" if math.isfinite(v) else str(v)
+        return str(v)
+
+    rows.append(("method / backend", [f"{m['method']} / {m['backend']}" for m in metrics.values()]))
+    rows.append(("steps", [fmt(m["steps"]) for m in metrics.values()]))
+    rows.append(("failures", [fmt(m["failures"]) for m in metrics.values()]))
+    for key in ("max", "mean", "final"):
+        rows.append((f"pose error {key}", [fmt(m["pose_error"][key]) for m in metrics.values()]))
+    signals = sorted({s for m in metrics.values() for s in m["signals"]})
+    for s in signals:
+        for key in ("min", "max", "final"):
+            rows.append(
+                (f"{s} {key}", [fmt(m["signals"].get(s, {}).get(key)) for m in metrics.values()])
+            )
+    levels = sorted({lv for m in metrics.values() for lv in m["residuals"]})
+    for lv in levels:
+        rows.append(
+            (f"residual max: {lv}", [fmt(m["residuals"].get(lv)) for m in metrics.values()])
+        )
+    rows.append(
+        ("step median (us)", [fmt(m["timing"]["step_median_us"]) for m in metrics.values()])
+    )
+    rows.append(("step p95 (us)", [fmt(m["timing"]["step_p95_us"]) for m in metrics.values()]))
+    rows.append(("total (s)", [fmt(m["timing"]["total_s"]) for m in metrics.values()]))
+    lines = ["| metric | " + " | ".join(names) + " |", "|---|" + "---|" * len(names)]
+    lines += [f"| {label} | " + " | ".join(vals) + " |" for label, vals in rows]
+    return "\n".join(lines) + "\n"
+
+
+def cmd_inspect(args: argparse.Namespace) -> int:
+    from dexik.config.build import load_experiment
+
+    exp = load_experiment(args.config, overrides=args.set or (), figures=False)
+    model = exp.model
+    c: dict[str, Any] = model.classify(exp.x0).as_dict()
+    c["closure_residual"] = (
+        float(np.max(np.abs(model.closure_residuals(exp.x0)))) if model.n_contacts > 1 else 0.0
+    )
+    c["planar"] = model.planar
+    c["variable_names"] = model.variable_names
+    c["levels"] = [
+        {"name": name, "tasks": [t.name for t in level]}
+        for name, level in zip(exp.controller.level_names, exp.controller.levels, strict=True)
+    ]
+    if args.json:
+        print(json.dumps(c, indent=2))
+        return 0
+    print(
+        f"{exp.name}: {'planar' if model.planar else 'spatial'} grasp, {model.n_contacts} contacts"
+    )
+    print(f"  joints              {c['joints']}")
+    print(f"  contact variables   {c['contact_variables']}")
+    print(f"  variables           {c['variables']}")
+    print(f"  closure constraints {c['closure_constraints']}")
+    print(f"  dof                 {c['dof']}")
+    print(
+        f"  redundant           {c['redundant']} (extended fingers with a null space: {c['redundant_fingers']})"
+    )
+    print(f"  indeterminate       {c['indeterminate']}")
+    print(f"  closure residual    {c['closure_residual']:.3g}")
+    for name, level in zip(exp.controller.level_names, exp.controller.levels, strict=True):
+        print(f"  level {name}: {', '.join(t.name for t in level)}")
+    return 0
+
+
+def cmd_plot(args: argparse.Namespace) -> int:
+    from dexik import plots
+    from dexik.config.build import load_experiment
+    from dexik.experiment import read_timeseries
+
+    run = Path(args.run_dir)
+    resolved = run / "config.resolved.yaml"
+    if not resolved.exists():
+        raise ConfigError(
+            f"{run}: no config.resolved.yaml; expected a folder written by 'dexik run'"
+        )
+    exp = load_experiment(resolved)
+    history = read_timeseries(run / "timeseries.csv", exp.model.variable_names)
+    files = plots.plot_run(
+        history,
+        exp.model,
+        run,
+        trajectory=exp.trajectory,
+        gain_laws=exp.gain_laws or None,
+        gif=not args.no_gif,
+    )
+    print(f"{len(files)} figures -> {run}")
+    return 0
+
+
+def cmd_schema(args: argparse.Namespace) -> int:
+    from dexik.config.schema import json_schema
+    from dexik.config.spec import CONFIG
+
+    print(json.dumps(json_schema(CONFIG, title="dexik configuration"), indent=2))
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="dexik", description="Task-priority IK for multi-fingered manipulation"
+    )
+    p.add_argument("-v", "--verbose", action="store_true", help="log what happens")
+    sub = p.add_subparsers(dest="command", required=True)
+
+    def add_set(sp: argparse.ArgumentParser) -> None:
+        sp.add_argument(
+            "--set",
+            action="append",
+            metavar="KEY=VALUE",
+            help="override a config value (repeatable)",
+        )
+
+    r = sub.add_parser("run", help="run one configuration and write its results")
+    r.add_argument("config")
+    r.add_argument("--out", help="output folder (default runs/<name>)")
+    r.add_argument("--no-figures", action="store_true")
+    add_set(r)
+    r.set_defaults(func=cmd_run)
+    c = sub.add_parser("compare", help="run several configurations and overlay them")
+    c.add_argument("configs", nargs="+")
+    c.add_argument("--out", required=True)
+    c.add_argument("--no-figures", action="store_true")
+    add_set(c)
+    c.set_defaults(func=cmd_compare)
+    i = sub.add_parser("inspect", help="counts and grasp classification at the initial state")
+    i.add_argument("config")
+    i.add_argument("--json", action="store_true")
+    add_set(i)
+    i.set_defaults(func=cmd_inspect)
+    pl = sub.add_parser("plot", help="redraw the figures of a run folder")
+    pl.add_argument("run_dir")
+    pl.add_argument("--no-gif", action="store_true")
+    pl.set_defaults(func=cmd_plot)
+    s = sub.add_parser("schema", help="print the configuration's JSON Schema")
+    s.set_defaults(func=cmd_schema)
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    logging.basicConfig(
+        level=logging.INFO if args.verbose else logging.WARNING,
+        format="%(levelname)s %(name)s: %(message)s",
+    )
+    try:
+        return int(args.func(args))
+    except ConfigError as exc:
+        print(f"dexik: {exc}", file=sys.stderr)
+        return 2
+    except DexikError as exc:
+        print(f"dexik: {type(exc).__name__}: {exc}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print("dexik: interrupted", file=sys.stderr)
+        return 130
+    except OSError as exc:
+        print(f"dexik: {exc}", file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -16,6 +16,7 @@ import math
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
+from typing import Protocol
 
 import numpy as np
 from numpy.typing import NDArray
@@ -31,11 +32,10 @@ log = logging.getLogger(__name__)
 INTEGRATORS = ("euler", "rk4")
 
 
-class Solver:
-    """Protocol-like base: anything with ``solve(levels) -> StepResult``."""
+class Solver(Protocol):
+    """Anything with ``solve(levels) -> StepResult`` (CLIK or HQP)."""
 
-    def solve(self, levels: Sequence[LevelRows]) -> StepResult:  # pragma: no cover - protocol
-        raise NotImplementedError
+    def solve(self, levels: Sequence[LevelRows]) -> StepResult: ...
 
 
 @dataclass

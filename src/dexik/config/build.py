@@ -1,0 +1,483 @@
+"""Build an :class:`~dexik.experiment.Experiment` from a configuration file.
+
+:func:`load_experiment` loads and validates the file against :data:`dexik.config.spec.CONFIG`
+(errors carry file:line:column and the key path), then builds the hand, object, contacts, tasks,
+trajectory and solver. Errors of the model itself (an unknown fingertip, a contact that does not
+close, a variable no task can find, an unknown backend) are raised as
+:class:`~dexik.exceptions.ConfigError` located at the key that caused them.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Iterable, Sequence
+from functools import partial
+from pathlib import Path
+from typing import Any, TypeVar
+
+import numpy as np
+
+from dexik.config.schema import load_config
+from dexik.config.spec import CONFIG
+from dexik.config.yamlio import Node, apply_overrides, load_yaml
+from dexik.exceptions import ConfigError, DexikError
+from dexik.experiment import Experiment
+from dexik.kinematics.chain import Frame, Hand, Joint, planar_chain, rpy_transform
+from dexik.kinematics.contact import Contact
+from dexik.kinematics.grasp import GraspModel
+from dexik.kinematics.surface import (
+    Cylinder,
+    PlanarCircle,
+    PlanarLine,
+    Plane,
+    Sphere,
+    Surface,
+    bar_face,
+)
+from dexik.simulate import Controller, Signal
+from dexik.solvers.hqp import HqpSolver
+from dexik.solvers.nullspace import ClikSolver
+from dexik.spatial import axis_angle_matrix, rot_x, rot_y, rot_z, rotation_log
+from dexik.tasks.activation import Constant, GainLaw, Threshold, build_gain
+from dexik.tasks.centering import CenteringTask
+from dexik.tasks.contact_bounds import ContactPatchTask
+from dexik.tasks.distance import ContactDistanceTask, FingertipDistanceTask
+from dexik.tasks.joint_limit import JointLimitTask
+from dexik.tasks.object_pose import ObjectPoseTask
+from dexik.tasks.posture import PostureTask
+from dexik.tasks.regularization import RateBoundsTask, RegularizationTask
+from dexik.tasks.task import FunctionTask, Task
+from dexik.trajectory import Arc, InterpolatedOrientation, Line, Pause, Segment, Trajectory
+
+T = TypeVar("T")
+
+
+def _located(node: Node, build: Callable[[], T], *, key: str | None = None) -> T:
+    """Run ``build``; a model error becomes a ConfigError at ``node`` (or its ``key``)."""
+    try:
+        return build()
+    except ConfigError:
+        raise
+    except DexikError as exc:
+        target = node
+        if key is not None and node.is_mapping and key in node:
+            raise node.error(str(exc), key=key) from exc
+        raise target.error(str(exc)) from exc
+
+
+def _rotation(spec: Any) -> np.ndarray:
+    if isinstance(spec, (int, float)):
+        return rot_z(float(spec))
+    if "rpy" in spec:
+        r, p, y = spec["rpy"]
+        return rot_z(y) @ rot_y(p) @ rot_x(r)
+    return axis_angle_matrix(np.asarray(spec["axis"], dtype=float), float(spec["angle"]))
+
+
+def _transform(origin: dict[str, Any]) -> np.ndarray:
+    return rpy_transform(origin["xyz"], origin["rpy"])
+
+
+# -- hand -----------------------------------------------------------------------------------------
+def build_hand(data: dict[str, Any], node: Node) -> Hand:
+    joints: list[Joint] = []
+    frames: list[Frame] = []
+    for k, (chain, chain_node) in enumerate(zip(data["chains"], node["chains"], strict=True)):
+
+        def one(chain: dict[str, Any] = chain) -> tuple[list[Joint], list[Frame]]:
+            if chain["type"] == "planar":
+                limits = [
+                    tuple(chain["limits"].get(name, (-math.inf, math.inf)))
+                    for name in chain["joints"]
+                ]
+                unknown = [n for n in chain["limits"] if n not in chain["joints"]]
+                if unknown:
+                    raise ConfigError(
+                        f"limits name {unknown[0]!r}, not a joint of this chain; joints: {chain['joints']}"
+                    )
+                return planar_chain(
+                    chain["joints"],
+                    chain["lengths"],
+                    base=chain["base"],
+                    base_angle=chain["base_angle"],
+                    parent=chain["parent"],
+                    tip=chain["tip"],
+                    kinds=chain["types"],
+                    limits=limits,
+                )
+            js: list[Joint] = []
+            parent = chain["parent"]
+            for j in chain["joints"]:
+                lo, hi = j["limits"] if j["limits"] is not None else (-math.inf, math.inf)
+                js.append(
+                    Joint(
+                        j["name"],
+                        j["type"],
+                        parent,
+                        _transform(j["origin"]),
+                        np.asarray(j["axis"]),
+                        lower=lo,
+                        upper=hi,
+                    )
+                )
+                parent = j["name"]
+            return js, [Frame(chain["tip"]["name"], parent, _transform(chain["tip"]["offset"]))]
+
+        try:
+            js, fs = one()
+        except ConfigError as exc:
+            raise chain_node.error(exc.reason, key="limits") from exc
+        except DexikError as exc:
+            raise chain_node.error(str(exc)) from exc
+        joints += js
+        frames += fs
+        del k
+    return _located(node, lambda: Hand(joints, frames, name=data["name"]))
+
+
+# -- object and contacts --------------------------------------------------------------------------
+def build_surface(name: str, s: dict[str, Any]) -> Surface:
+    kind = s["type"]
+    if kind == "bar_face":
+        return bar_face(s["half_thickness"], s["side"], half_length=s["half_length"])
+    if kind == "line":
+        return PlanarLine(
+            s["point"], s["direction"], normal=s["normal"], bounds=tuple(s["bounds"]), name=name
+        )
+    if kind == "circle":
+        return PlanarCircle(s["radius"], s["center"], bounds=tuple(s["bounds"]), name=name)
+    bounds = (s["bounds"]["lower"], s["bounds"]["upper"])
+    if kind == "plane":
+        return Plane(s["origin"], s["u_axis"], s["v_axis"], bounds=bounds, name=name)
+    if kind == "sphere":
+        return Sphere(s["radius"], s["center"], bounds=bounds, name=name)
+    return Cylinder(s["radius"], s["center"], s["axis"], bounds=bounds, name=name)
+
+
+def build_grasp(data: dict[str, Any], node: Node) -> tuple[GraspModel, np.ndarray]:
+    """The grasp model and the initial state; ``theta: auto`` contacts are closed here."""
+    hand = build_hand(data["hand"], node["hand"])
+    obj, obj_node = data["object"], node["object"]
+    surfaces = {
+        name: _located(obj_node["surfaces"], partial(build_surface, name, s), key=name)
+        for name, s in obj["surfaces"].items()
+    }
+    planar_obj = len(obj["pose"]["position"]) == 2
+    R_o = _rotation(obj["pose"]["orientation"])
+    q_node = node["initial"]["q"]
+    q_data = data["initial"]["q"]
+    missing = [n for n in hand.joint_names if n not in q_data]
+    if missing:
+        raise node["initial"].error(
+            f"no initial value for joints {missing}; every joint of the hand needs one", key="q"
+        )
+    extra = [n for n in q_data if n not in hand.joint_names]
+    if extra:
+        raise q_node.error(
+            f"unknown joint {extra[0]!r}; joints of the hand: {hand.joint_names}", key=extra[0]
+        )
+    q0 = np.array([q_data[n] for n in hand.joint_names])
+    kin = hand.forward(q0)
+    contacts: list[Contact] = []
+    for c, c_node in zip(data["contacts"], node["contacts"], strict=True):
+        if c["surface"] not in surfaces:
+            raise c_node.error(
+                f"unknown surface {c['surface']!r}; surfaces of the object: {list(surfaces)}",
+                key="surface",
+            )
+        if c["finger"] not in hand.frame_by_name:
+            raise c_node.error(
+                f"unknown fingertip frame {c['finger']!r}; frames of the hand: {list(hand.frame_by_name)}",
+                key="finger",
+            )
+        surface = surfaces[c["surface"]]
+        if surface.planar != planar_obj:
+            raise c_node.error(
+                f"surface {c['surface']!r} is {'planar' if surface.planar else 'spatial'} but the object "
+                f"pose is {'planar' if planar_obj else 'spatial'}",
+                key="surface",
+            )
+
+        def make(c: dict[str, Any] = c, surface: Surface = surface) -> Contact:
+            theta = None if c["theta"] == "auto" else c["theta"]
+            contact = Contact(c["name"], c["finger"], surface, c["type"], xi=c["xi"], theta=theta)
+            if theta is None:
+                R3 = np.eye(3)
+                R3[: R_o.shape[0], : R_o.shape[1]] = R_o
+                contact = contact.with_initial(
+                    theta=contact.theta_for_pose(
+                        kin.frame_transforms[c["finger"]],
+                        R3 if not planar_obj else R_o,
+                        contact.xi0,
+                    )
+                )
+            return contact
+
+        contacts.append(_located(c_node, make))
+    model = _located(node, lambda: GraspModel(hand, contacts, name=hand.name), key="contacts")
+    x0 = model.initial_state(q0)
+    # closure: the object pose through every finger must be the declared one
+    st = model.evaluate(x0)
+    p_decl = np.asarray(obj["pose"]["position"], dtype=float)
+    for i, (cs, c_node) in enumerate(zip(st.contacts, node["contacts"], strict=True)):
+        if planar_obj:
+            gap_p = float(np.linalg.norm(cs.o_o - p_decl))
+            phi = (
+                float(obj["pose"]["orientation"])
+                if isinstance(obj["pose"]["orientation"], (int, float))
+                else 0.0
+            )
+            gap_r = abs(math.remainder(cs.object_angle - phi, 2 * math.pi))
+        else:
+            gap_p = float(np.linalg.norm(cs.o_o - p_decl))
+            gap_r = float(np.linalg.norm(rotation_log(cs.R_o @ R_o.T)))
+        tol = data["closure_tolerance"]
+        if gap_p > tol or gap_r > tol:
+            raise c_node.error(
+                f"contact {model.contacts[i].name!r} does not close at the initial state: the object seen "
+                f"through finger {model.contacts[i].frame!r} is {gap_p:.3g} m and {gap_r:.3g} rad away "
+                f"from system.object.pose (allowed {tol:g}); fix q, xi or theta (theta: auto closes the "
+                "orientation)"
+            )
+    return model, x0
+
+
+# -- trajectory -----------------------------------------------------------------------------------
+def _segment(
+    seg: dict[str, Any], position: np.ndarray, orientation: Any, planar: bool
+) -> tuple[Segment, np.ndarray, Any]:
+    """One segment starting at ``position``/``orientation``; returns it and where it ends."""
+    kind = seg["type"]
+    if kind == "pause":
+        return Pause(seg["duration"]), position, orientation
+    o = None
+    if seg["orientation"] is not None:
+        o = InterpolatedOrientation(
+            orientation, float(seg["orientation"]) if planar else _rotation(seg["orientation"])
+        )
+    end_orientation = orientation if o is None else o.end
+    if kind == "line":
+        end = np.asarray(seg["to"], dtype=float)
+        if end.size != position.size:
+            raise ConfigError(f"'to' has {end.size} coordinates, the trajectory {position.size}")
+        line = Line(tuple(position), tuple(end), seg["duration"], law=seg["law"], orientation=o)
+        return line, end, end_orientation
+    arc = Arc(
+        tuple(seg["center"]),
+        seg["radius"],
+        seg["from"],
+        seg["to"],
+        seg["duration"],
+        law=seg["law"],
+        orientation=o,
+        normal=seg["normal"],
+    )
+    return arc, np.asarray(arc.point(seg["to"]), dtype=float), end_orientation
+
+
+def build_trajectory(data: dict[str, Any], node: Node, object_pose: dict[str, Any]) -> Trajectory:
+    start = data["start"] if data["start"] is not None else object_pose
+    position = np.asarray(start["position"], dtype=float)
+    planar = position.size == 2
+    orientation: Any = float(start["orientation"]) if planar else _rotation(start["orientation"])
+    segments: list[Segment] = []
+    for seg, seg_node in zip(data["segments"], node["segments"], strict=True):
+        try:
+            segment, position, orientation = _segment(seg, position, orientation, planar)
+        except ConfigError as exc:
+            raise seg_node.error(exc.reason) from exc
+        except DexikError as exc:
+            raise seg_node.error(str(exc)) from exc
+        segments.append(segment)
+    start_pose: Any = (
+        np.array([*np.asarray(start["position"], dtype=float), float(start["orientation"])])
+        if planar
+        else (np.asarray(start["position"], dtype=float), _rotation(start["orientation"]))
+    )
+    return _located(node, lambda: Trajectory(segments, start=start_pose), key="segments")
+
+
+# -- tasks ----------------------------------------------------------------------------------------
+def _gain(spec: Any) -> GainLaw:
+    if isinstance(spec, (int, float)):
+        return Constant(float(spec))
+    return build_gain(spec)
+
+
+def _function_kwargs(t: dict[str, Any]) -> dict[str, Any]:
+    threshold = None
+    if t["threshold"] is not None:
+        th = t["threshold"]
+        threshold = Threshold(th["on"], th["off"], th["direction"])
+    kw: dict[str, Any] = {
+        "mode": t["mode"],
+        "reference": np.asarray(t["reference"], dtype=float),
+        "gain": _gain(t["gain"]),
+        "threshold": threshold,
+        "lower": t["lower"],
+        "upper": t["upper"],
+        "gamma": t["gamma"],
+        "weight": t["weight"],
+    }
+    if t["name"] is not None:
+        kw["name"] = t["name"]
+    return kw
+
+
+def build_task(t: dict[str, Any], trajectory: Trajectory) -> Task:
+    kind = t["type"]
+    if kind == "object_pose":
+        return ObjectPoseTask(trajectory, gain=np.asarray(t["gain"], dtype=float), name=t["name"])
+    if kind == "contact_patch":
+        return ContactPatchTask(name=t["name"], gamma=t["gamma"], margin=t["margin"])
+    if kind == "rate_bounds":
+        return RateBoundsTask(limit=t["limit"], per_variable=t["per_variable"], name=t["name"])
+    if kind == "regularization":
+        return RegularizationTask(name=t["name"], weight=t["weight"])
+    kw = _function_kwargs(t)
+    task: FunctionTask
+    if kind == "joint_limit":
+        task = JointLimitTask(t["variable"], **kw)
+    elif kind == "contact_distance":
+        a, b = t["contacts"]
+        task = ContactDistanceTask(a, b, absolute=t["absolute"], **kw)
+    elif kind == "fingertip_distance":
+        a, b = t["frames"]
+        task = FingertipDistanceTask(a, b, **kw)
+    elif kind == "centering":
+        kw.setdefault("name", "centering")
+        task = CenteringTask(t["contacts"], t["about"], **kw)
+    else:
+        kw.setdefault("name", "posture")
+        task = PostureTask(t["variables"], **kw)
+    return task
+
+
+def build_solver(
+    r: dict[str, Any], model: GraspModel, node: Node
+) -> tuple[ClikSolver | HqpSolver, str, str]:
+    if r["method"] == "clik":
+        weights = None
+        if r["weights"]:
+            unknown = [k for k in r["weights"] if k not in model.variable_names]
+            if unknown:
+                raise node["weights"].error(
+                    f"unknown variable {unknown[0]!r}; variables: {model.variable_names}",
+                    key=unknown[0],
+                )
+            weights = np.array([r["weights"].get(v, 1.0) for v in model.variable_names])
+        clik = ClikSolver(
+            r["inverse"],
+            r["priority"],
+            weights=weights,
+            damping=r["damping"],
+            damping_mode=r["damping_mode"],
+            epsilon=r["epsilon"],
+            lambda_max=r["lambda_max"],
+            decentralized=r["decentralized"],
+        )
+        return clik, "clik", f"{r['inverse']}/{r['priority']}"
+    solver: HqpSolver = _located(
+        node,
+        lambda: HqpSolver(
+            r["backend"],
+            regularization=r["regularization"],
+            damping=r["damping"],
+            options=r["options"],
+        ),
+        key="backend",
+    )
+    return solver, "hqp", r["backend"]
+
+
+# -- the whole file -------------------------------------------------------------------------------
+def load_experiment(
+    source: str | Path, *, overrides: Iterable[str] = (), figures: bool | None = None
+) -> Experiment:
+    """Load, validate and build a configuration file (``overrides``: ``KEY=VALUE`` strings)."""
+    node = load_yaml(source) if not isinstance(source, Node) else source
+    overrides = list(overrides)
+    if overrides:
+        node = apply_overrides(node, overrides, allow_new=True)
+    data = load_config(node, CONFIG)
+    return build_experiment(data, node, source=str(source), figures=figures)
+
+
+def build_experiment(
+    data: dict[str, Any], node: Node, *, source: str | None = None, figures: bool | None = None
+) -> Experiment:
+    model, x0 = build_grasp(data["system"], node["system"])
+    trajectory = build_trajectory(
+        data["trajectory"], node["trajectory"], data["system"]["object"]["pose"]
+    )
+    if trajectory.planar != model.planar:
+        raise node["trajectory"].error(
+            f"the trajectory is {'planar' if trajectory.planar else 'spatial'} but the grasp is "
+            f"{'planar' if model.planar else 'spatial'}"
+        )
+    levels: list[list[Task]] = []
+    names: list[str] = []
+    gain_laws: dict[str, Any] = {}
+    seen: dict[str, Node] = {}
+    for lv, lv_node in zip(data["levels"], node["levels"], strict=True):
+        tasks = []
+        for t, t_node in zip(lv["tasks"], lv_node["tasks"], strict=True):
+            task = _located(t_node, partial(build_task, t, trajectory))
+            if task.name in seen:
+                raise t_node.error(
+                    f"task name {task.name!r} is used twice (also at {seen[task.name].location()}); "
+                    "give each task a unique 'name'"
+                )
+            seen[task.name] = t_node
+            _located(t_node, partial(task.bind, model))
+            if isinstance(task, FunctionTask) and task.mode == "track":
+                gain_laws[task.name] = task.gain
+            tasks.append(task)
+        levels.append(tasks)
+        names.append(lv["name"])
+    dup = [n for n in names if names.count(n) > 1]
+    if dup:
+        raise node.error(
+            f"level name {dup[0]!r} is used twice; level names must be unique", key="levels"
+        )
+    solver, method, backend = build_solver(data["resolution"], model, node["resolution"])
+    controller = _located(
+        node, lambda: Controller(model, levels, solver, level_names=names), key="levels"
+    )
+    signals = []
+    for name, coef in data["signals"].items():
+        unknown = [v for v in coef if v not in model.variable_names]
+        if unknown:
+            raise node["signals"][name].error(
+                f"unknown variable {unknown[0]!r}; variables: {model.variable_names}",
+                key=unknown[0],
+            )
+        signals.append(Signal(name, coef))
+    sim = data["simulation"]
+    if sim["duration"] / sim["dt"] > 5e7:
+        raise node["simulation"].error(
+            f"duration / dt = {sim['duration'] / sim['dt']:.3g} steps; at most 5e7 are allowed",
+            key="dt",
+        )
+    return Experiment(
+        name=data["name"],
+        model=model,
+        x0=x0,
+        controller=controller,
+        trajectory=trajectory,
+        duration=sim["duration"],
+        dt=sim["dt"],
+        integrator=sim["integrator"],
+        signals=signals,
+        method=method,
+        backend=backend,
+        resolved=data,
+        source=source,
+        figures=data["outputs"]["figures"] if figures is None else figures,
+        gif=data["outputs"]["gif"],
+        gain_laws=gain_laws,
+    )
+
+
+def load_many(paths: Sequence[str | Path], **kwargs: Any) -> list[Experiment]:
+    return [load_experiment(p, **kwargs) for p in paths]

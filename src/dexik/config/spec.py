@@ -1,0 +1,442 @@
+"""The schema of a dexik configuration file (``dexik schema`` prints it as JSON Schema).
+
+Top-level keys: ``name``, ``description``, ``system`` (hand, object, contacts, initial joint
+values), ``trajectory``, ``levels`` (priority levels, highest first, each a list of tasks),
+``resolution`` (``method: clik`` or ``method: hqp``), ``simulation``, ``signals``, ``outputs``.
+Every number may also be written as arithmetic text with ``pi`` (``pi/2 - 0.10``).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+from dexik.config.expr import Number
+from dexik.config.schema import (
+    Bool,
+    Dict,
+    Invalid,
+    List,
+    Mapping,
+    OneOf,
+    Raw,
+    Str,
+    Tagged,
+    Vector,
+)
+from dexik.kinematics.contact import CONTACT_TYPES
+from dexik.solvers.nullspace import DAMPING_MODES, INVERSES, PRIORITIES
+from dexik.trajectory import TIME_LAWS
+
+NUM = Number
+INF = math.inf
+
+
+def _bounds_ok(value: Any) -> Any:
+    if value is not None and value[0] > value[1]:
+        return Invalid(f"lower bound {value[0]:g} is above upper bound {value[1]:g}")
+    return None
+
+
+def _limits() -> Vector:
+    return Vector(
+        2,
+        of=NUM(finite=False),
+        nullable=True,
+        default=None,
+        check=_bounds_ok,
+        description="[lower, upper]",
+    )
+
+
+ORIGIN = Mapping(
+    {
+        "xyz": Vector(3, of=NUM(), default=(0.0, 0.0, 0.0), description="translation (m)"),
+        "rpy": Vector(
+            3, of=NUM(), default=(0.0, 0.0, 0.0), description="roll, pitch, yaw (rad), URDF order"
+        ),
+    },
+    default={},
+    description="a fixed transform",
+)
+
+JOINT = Mapping(
+    {
+        "name": Str(min_len=1),
+        "type": Str(choices=["revolute", "prismatic"], default="revolute"),
+        "axis": Vector(3, of=NUM(), default=(0.0, 0.0, 1.0)),
+        "origin": ORIGIN,
+        "limits": _limits(),
+    }
+)
+
+PLANAR_CHAIN = Mapping(
+    {
+        "name": Str(min_len=1),
+        "parent": Str(
+            nullable=True, default=None, description="joint this chain hangs from (shared joints)"
+        ),
+        "base": Vector(2, of=NUM(), default=(0.0, 0.0), description="first joint position (m)"),
+        "base_angle": NUM(default=0.0),
+        "joints": List(of=Str(min_len=1), min_len=1),
+        "lengths": Vector(of=NUM(exclusive_min=0.0), min_len=1, description="link lengths (m)"),
+        "types": List(of=Str(choices=["revolute", "prismatic"]), nullable=True, default=None),
+        "limits": Dict(of=Vector(2, of=NUM(finite=False), check=_bounds_ok), default={}),
+        "tip": Str(min_len=1, description="name of the fingertip frame at the chain's end"),
+    },
+    check=lambda c: (
+        None
+        if len(c["joints"]) == len(c["lengths"])
+        else Invalid(
+            f"{len(c['joints'])} joints but {len(c['lengths'])} lengths; they must match",
+            at="lengths",
+        )
+    ),
+)
+
+SERIAL_CHAIN = Mapping(
+    {
+        "name": Str(min_len=1),
+        "parent": Str(nullable=True, default=None),
+        "joints": List(of=JOINT, min_len=1),
+        "tip": Mapping({"name": Str(min_len=1), "offset": ORIGIN}),
+    }
+)
+
+CHAIN = Tagged("type", {"planar": PLANAR_CHAIN, "serial": SERIAL_CHAIN})
+
+_BOUNDS1 = Vector(2, of=NUM(finite=False), default=(-INF, INF), check=_bounds_ok)
+_PATCH2 = Mapping(
+    {
+        "lower": Vector(2, of=NUM(finite=False), default=(-INF, -INF)),
+        "upper": Vector(2, of=NUM(finite=False), default=(INF, INF)),
+    },
+    default={},
+)
+
+SURFACE = Tagged(
+    "type",
+    {
+        "bar_face": Mapping(
+            {
+                "side": Str(choices=["top", "bottom"]),
+                "half_thickness": NUM(exclusive_min=0.0),
+                "half_length": NUM(exclusive_min=0.0, finite=False, default=INF),
+            }
+        ),
+        "line": Mapping(
+            {
+                "point": Vector(2, of=NUM()),
+                "direction": Vector(2, of=NUM(), default=(1.0, 0.0)),
+                "normal": Str(choices=["left", "right"], default="left"),
+                "bounds": _BOUNDS1,
+            }
+        ),
+        "circle": Mapping(
+            {
+                "radius": NUM(exclusive_min=0.0),
+                "center": Vector(2, of=NUM(), default=(0.0, 0.0)),
+                "bounds": _BOUNDS1,
+            }
+        ),
+        "plane": Mapping(
+            {
+                "origin": Vector(3, of=NUM(), default=(0.0, 0.0, 0.0)),
+                "u_axis": Vector(3, of=NUM(), default=(1.0, 0.0, 0.0)),
+                "v_axis": Vector(3, of=NUM(), default=(0.0, 1.0, 0.0)),
+                "bounds": _PATCH2,
+            }
+        ),
+        "sphere": Mapping(
+            {
+                "radius": NUM(exclusive_min=0.0),
+                "center": Vector(3, of=NUM(), default=(0.0, 0.0, 0.0)),
+                "bounds": Mapping(
+                    {
+                        "lower": Vector(2, of=NUM(finite=False), default=(-INF, -1.5)),
+                        "upper": Vector(2, of=NUM(finite=False), default=(INF, 1.5)),
+                    },
+                    default={},
+                ),
+            }
+        ),
+        "cylinder": Mapping(
+            {
+                "radius": NUM(exclusive_min=0.0),
+                "center": Vector(3, of=NUM(), default=(0.0, 0.0, 0.0)),
+                "axis": Vector(3, of=NUM(), default=(0.0, 0.0, 1.0)),
+                "bounds": _PATCH2,
+            }
+        ),
+    },
+)
+
+SHAPE = Tagged(
+    "type",
+    {
+        "bar": Mapping({"length": NUM(exclusive_min=0.0), "thickness": NUM(exclusive_min=0.0)}),
+        "sphere": Mapping({"radius": NUM(exclusive_min=0.0)}),
+        "box": Mapping({"size": Vector(3, of=NUM(exclusive_min=0.0))}),
+        "none": Mapping({}),
+    },
+    default={"type": "none"},
+)
+
+ROTATION = Tagged(
+    "type",
+    {
+        "axis_angle": Mapping({"axis": Vector(3, of=NUM()), "angle": NUM()}),
+        "rpy": Mapping({"rpy": Vector(3, of=NUM())}),
+    },
+    default_tag="axis_angle",
+    description="a rotation: {axis: [x, y, z], angle: a} or {type: rpy, rpy: [r, p, y]}",
+)
+
+OBJECT = Mapping(
+    {
+        "pose": Mapping(
+            {
+                "position": Vector(of=NUM(), min_len=2, max_len=3),
+                "orientation": OneOf(NUM(), ROTATION, default=0.0),
+            },
+            description="planar: position [x, y], orientation phi; spatial: position [x, y, z], "
+            "orientation a rotation",
+        ),
+        "shape": SHAPE,
+        "surfaces": Dict(of=SURFACE, min_len=1),
+    }
+)
+
+CONTACT = Mapping(
+    {
+        "name": Str(min_len=1),
+        "finger": Str(min_len=1, description="fingertip frame"),
+        "surface": Str(min_len=1),
+        "type": Str(choices=sorted(CONTACT_TYPES)),
+        "xi": OneOf(NUM(), Vector(of=NUM(), min_len=1, max_len=2)),
+        "theta": OneOf(
+            Str(choices=["auto"]),
+            NUM(),
+            Vector(of=NUM(), min_len=1, max_len=3),
+            default="auto",
+            description="'auto' computes the angles that close the contact at the initial state",
+        ),
+    }
+)
+
+SYSTEM = Mapping(
+    {
+        "hand": Mapping({"name": Str(default="hand"), "chains": List(of=CHAIN, min_len=1)}),
+        "object": OBJECT,
+        "contacts": List(of=CONTACT, min_len=1),
+        "initial": Mapping({"q": Dict(of=NUM())}),
+        "closure_tolerance": NUM(exclusive_min=0.0, default=1e-6),
+    }
+)
+
+_LAW = Str(choices=sorted(TIME_LAWS), default="quintic")
+SEGMENT = Tagged(
+    "type",
+    {
+        "pause": Mapping({"duration": NUM(exclusive_min=0.0)}),
+        "line": Mapping(
+            {
+                "to": Vector(of=NUM(), min_len=2, max_len=3),
+                "duration": NUM(exclusive_min=0.0),
+                "law": _LAW,
+                "orientation": OneOf(
+                    NUM(),
+                    ROTATION,
+                    nullable=True,
+                    default=None,
+                    description="orientation reached at the end (held if absent)",
+                ),
+            }
+        ),
+        "arc": Mapping(
+            {
+                "center": Vector(of=NUM(), min_len=2, max_len=3),
+                "radius": NUM(exclusive_min=0.0),
+                "from": NUM(),
+                "to": NUM(),
+                "duration": NUM(exclusive_min=0.0),
+                "law": _LAW,
+                "normal": Vector(3, of=NUM(), nullable=True, default=None),
+                "orientation": OneOf(NUM(), ROTATION, nullable=True, default=None),
+            }
+        ),
+    },
+)
+
+TRAJECTORY = Mapping(
+    {
+        "start": Mapping(
+            {
+                "position": Vector(of=NUM(), min_len=2, max_len=3),
+                "orientation": OneOf(NUM(), ROTATION, default=0.0),
+            },
+            nullable=True,
+            default=None,
+            description="defaults to the object's initial pose",
+        ),
+        "segments": List(of=SEGMENT, min_len=1),
+    }
+)
+
+GAIN = Tagged(
+    "law",
+    {
+        "constant": Mapping({"scale": NUM(min=0.0)}),
+        "ramp": Mapping(
+            {
+                "scale": NUM(min=0.0),
+                "start": NUM(),
+                "width": NUM(exclusive_min=0.0),
+                "direction": Str(choices=["above", "below"], default="above"),
+            }
+        ),
+        "smooth_step": Mapping(
+            {
+                "scale": NUM(min=0.0),
+                "start": NUM(),
+                "width": NUM(exclusive_min=0.0),
+                "direction": Str(choices=["above", "below"], default="above"),
+            }
+        ),
+        "saturating": Mapping(
+            {"scale": NUM(min=0.0), "width": NUM(exclusive_min=0.0), "start": NUM(default=0.0)}
+        ),
+    },
+    description="gain as a law of the task variable",
+)
+
+THRESHOLD = Mapping(
+    {
+        "on": NUM(),
+        "off": NUM(nullable=True, default=None),
+        "direction": Str(choices=["above", "below"], default="above"),
+    },
+    nullable=True,
+    default=None,
+)
+
+_FUNCTION_FIELDS: dict[str, Any] = {
+    "name": Str(min_len=1, nullable=True, default=None),
+    "mode": Str(choices=["track", "bound"], default="track"),
+    "reference": OneOf(NUM(), Vector(of=NUM(), min_len=1), default=0.0),
+    "gain": OneOf(NUM(min=0.0), GAIN, default=1.0),
+    "threshold": THRESHOLD,
+    "lower": NUM(nullable=True, default=None),
+    "upper": NUM(nullable=True, default=None),
+    "gamma": NUM(exclusive_min=0.0, max=1.0, default=0.5),
+    "weight": NUM(exclusive_min=0.0, default=1.0),
+}
+
+
+def _function_task(**fields: Any) -> Mapping:
+    def check(task: dict[str, Any]) -> Any:
+        if task["mode"] == "bound" and task["lower"] is None and task["upper"] is None:
+            return Invalid("mode 'bound' needs 'lower' or 'upper' (or both)", at="mode")
+        if (
+            task["lower"] is not None
+            and task["upper"] is not None
+            and task["lower"] > task["upper"]
+        ):
+            return Invalid(f"lower {task['lower']:g} is above upper {task['upper']:g}", at="lower")
+        return None
+
+    return Mapping({**_FUNCTION_FIELDS, **fields}, check=check)
+
+
+TASK = Tagged(
+    "type",
+    {
+        "object_pose": Mapping(
+            {
+                "name": Str(min_len=1, default="object_pose"),
+                "gain": OneOf(
+                    NUM(min=0.0), Vector(of=NUM(min=0.0), min_len=3, max_len=6), default=100.0
+                ),
+            }
+        ),
+        "joint_limit": _function_task(variable=Str(min_len=1)),
+        "contact_distance": _function_task(
+            contacts=List(of=Str(min_len=1), min_len=2, max_len=2), absolute=Bool(default=False)
+        ),
+        "fingertip_distance": _function_task(frames=List(of=Str(min_len=1), min_len=2, max_len=2)),
+        "centering": _function_task(
+            contacts=List(of=Str(min_len=1), min_len=1), about=List(of=Str(min_len=1), min_len=1)
+        ),
+        "posture": _function_task(variables=List(of=Str(min_len=1), min_len=1)),
+        "contact_patch": Mapping(
+            {
+                "name": Str(default="contact_patch"),
+                "gamma": NUM(exclusive_min=0.0, max=1.0, default=0.5),
+                "margin": NUM(min=0.0, default=0.0),
+            }
+        ),
+        "rate_bounds": Mapping(
+            {
+                "name": Str(default="rate_bounds"),
+                "limit": NUM(exclusive_min=0.0),
+                "per_variable": Dict(of=NUM(exclusive_min=0.0), default={}),
+            }
+        ),
+        "regularization": Mapping(
+            {"name": Str(default="regularization"), "weight": NUM(exclusive_min=0.0, default=1.0)}
+        ),
+    },
+)
+
+LEVEL = Mapping({"name": Str(min_len=1), "tasks": List(of=TASK, min_len=1)})
+
+RESOLUTION = Tagged(
+    "method",
+    {
+        "clik": Mapping(
+            {
+                "inverse": Str(choices=list(INVERSES), default="pinv"),
+                "priority": Str(choices=list(PRIORITIES), default="augmented"),
+                "damping": NUM(min=0.0, default=1e-2),
+                "damping_mode": Str(choices=list(DAMPING_MODES), default="fixed"),
+                "epsilon": NUM(exclusive_min=0.0, default=1e-2),
+                "lambda_max": NUM(exclusive_min=0.0, default=1e-1),
+                "decentralized": Bool(default=False),
+                "weights": Dict(of=NUM(exclusive_min=0.0), default={}),
+            }
+        ),
+        "hqp": Mapping(
+            {
+                "backend": Str(min_len=1, default="default"),
+                "regularization": Str(choices=["min-norm", "none"], default="min-norm"),
+                "damping": NUM(min=0.0, default=0.0),
+                "options": Dict(of=Raw(), default={}),
+            }
+        ),
+    },
+)
+
+SIMULATION = Mapping(
+    {
+        "dt": NUM(exclusive_min=0.0, max=1.0),
+        "duration": NUM(min=0.0),
+        "integrator": Str(choices=["euler", "rk4"], default="euler"),
+    }
+)
+
+OUTPUTS = Mapping({"figures": Bool(default=True), "gif": Bool(default=True)}, default={})
+
+CONFIG = Mapping(
+    {
+        "name": Str(min_len=1),
+        "description": Str(default=""),
+        "system": SYSTEM,
+        "trajectory": TRAJECTORY,
+        "levels": List(of=LEVEL, min_len=1),
+        "resolution": RESOLUTION,
+        "simulation": SIMULATION,
+        "signals": Dict(of=Dict(of=NUM(), min_len=1), default={}),
+        "outputs": OUTPUTS,
+    },
+    title="dexik configuration",
+)

@@ -1,0 +1,278 @@
+"""An experiment: a built system, task stack, resolution and simulation settings; running it and
+writing its results (time series, metrics, figures) to a folder.
+
+Files written by :func:`run_experiment` into ``out_dir``:
+
+- ``config.resolved.yaml``: the configuration as validated, defaults filled in (when it came from
+  a file);
+- ``timeseries.csv``: one row per step: ``time``, every state variable, every recorded signal,
+  ``pose_error``, every level's residual, every task's gain and the step status. It is written
+  incrementally to ``timeseries.csv.partial`` and renamed atomically at the end, also when the run
+  fails, so that a failure at step k leaves a valid time series up to k;
+- ``metrics.json``: ``signals`` (per signal ``min``, ``max``, ``final``, ``t_at_min``, ``t_at_max``),
+  ``pose_error`` (``max``, ``mean``, ``final``), ``residuals`` (max per level), ``steps``,
+  ``failures``, ``failure`` (the reason, or null), ``timing`` (``step_median_us``, ``step_p95_us``,
+  ``total_s``), ``method``, ``backend``;
+- the figures (``plots.plot_run``), unless disabled.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import logging
+import math
+import os
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from dexik.kinematics.grasp import GraspModel
+from dexik.simulate import Controller, Signal, TimeHistory, simulate
+from dexik.trajectory import Trajectory
+
+FloatArray = NDArray[np.float64]
+log = logging.getLogger(__name__)
+
+
+@dataclass
+class Experiment:
+    """Everything needed to run one configuration."""
+
+    name: str
+    model: GraspModel
+    x0: FloatArray
+    controller: Controller
+    trajectory: Trajectory | None
+    duration: float
+    dt: float
+    integrator: str = "euler"
+    signals: list[Signal] = field(default_factory=list)
+    method: str = ""
+    backend: str = ""
+    resolved: dict[str, Any] | None = None
+    source: str | None = None
+    figures: bool = True
+    gif: bool = True
+    gain_laws: dict[str, Any] = field(default_factory=dict)
+
+
+def compute_metrics(
+    history: TimeHistory, *, total_s: float, method: str, backend: str
+) -> dict[str, Any]:
+    """The metrics of one run (see the module docstring)."""
+    t = history.time
+    signals: dict[str, Any] = {}
+    for name, values in history.signals.items():
+        if values.size == 0:
+            continue
+        i_min, i_max = int(np.argmin(values)), int(np.argmax(values))
+        signals[name] = {
+            "min": float(values[i_min]),
+            "max": float(values[i_max]),
+            "final": float(values[-1]),
+            "t_at_min": float(t[i_min]),
+            "t_at_max": float(t[i_max]),
+        }
+    pe = history.residuals.get("pose_error")
+    pose_error: dict[str, Any] = {"max": None, "mean": None, "final": None}
+    if pe is not None and np.any(np.isfinite(pe)):
+        finite = pe[np.isfinite(pe)]
+        pose_error = {
+            "max": float(finite.max()),
+            "mean": float(finite.mean()),
+            "final": float(finite[-1]),
+        }
+    residuals = {
+        k.removeprefix("residual."): float(np.nanmax(v)) if np.any(np.isfinite(v)) else None
+        for k, v in history.residuals.items()
+        if k.startswith("residual.")
+    }
+    steps_timed = history.step_times[
+        np.array([s not in ("final",) for s in history.statuses], dtype=bool)
+    ]
+    timing = {
+        "step_median_us": float(np.median(steps_timed) * 1e6) if steps_timed.size else None,
+        "step_p95_us": float(np.percentile(steps_timed, 95) * 1e6) if steps_timed.size else None,
+        "total_s": float(total_s),
+    }
+    status_counts: dict[str, int] = {}
+    for s in history.statuses:
+        status_counts[s] = status_counts.get(s, 0) + 1
+    return {
+        "signals": signals,
+        "pose_error": pose_error,
+        "residuals": residuals,
+        "steps": history.steps,
+        "failures": history.failures,
+        "failure": history.failure,
+        "statuses": status_counts,
+        "timing": timing,
+        "method": method,
+        "backend": history.backend or backend,
+    }
+
+
+class _CsvWriter:
+    """Incremental, atomic CSV writing: rows go to ``<path>.partial``; :meth:`close` renames."""
+
+    def __init__(self, path: Path, header: Sequence[str]) -> None:
+        self.path = path
+        self.partial = path.with_name(path.name + ".partial")
+        self._fh = self.partial.open("w", newline="")
+        self._writer = csv.writer(self._fh)
+        self._writer.writerow(header)
+        self._rows = 0
+
+    def write(self, row: Sequence[Any]) -> None:
+        self._writer.writerow(row)
+        self._rows += 1
+        if self._rows % 1000 == 0:
+            self._fh.flush()
+
+    def close(self) -> None:
+        if self._fh.closed:
+            return
+        self._fh.flush()
+        os.fsync(self._fh.fileno())
+        self._fh.close()
+        os.replace(self.partial, self.path)
+
+
+def _fmt(v: float) -> str:
+    return "nan" if not math.isfinite(v) else repr(float(v))
+
+
+def write_timeseries(history: TimeHistory, path: Path) -> None:
+    """Write a finished history as CSV (atomically)."""
+    header, rows = timeseries_table(history)
+    w = _CsvWriter(path, header)
+    try:
+        for row in rows:
+            w.write(row)
+    finally:
+        w.close()
+
+
+def timeseries_table(history: TimeHistory) -> tuple[list[str], list[list[str]]]:
+    sig = list(history.signals)
+    res = list(history.residuals)
+    gains = list(history.gains)
+    header = ["time", *history.variable_names, *sig, *res, *gains, "status"]
+    rows = []
+    for k in range(history.steps):
+        row = [_fmt(history.time[k])]
+        row += [_fmt(v) for v in history.states[k]]
+        row += [_fmt(history.signals[s][k]) for s in sig]
+        row += [
+            _fmt(history.residuals[r][k]) if k < history.residuals[r].size else "nan" for r in res
+        ]
+        row += [_fmt(history.gains[g][k]) if k < history.gains[g].size else "nan" for g in gains]
+        row.append(history.statuses[k] if k < len(history.statuses) else "")
+        rows.append(row)
+    return header, rows
+
+
+def write_json(path: Path, data: Any) -> None:
+    tmp = path.with_name(path.name + ".partial")
+    tmp.write_text(json.dumps(data, indent=2, sort_keys=True, allow_nan=False) + "\n")
+    os.replace(tmp, path)
+
+
+def run_experiment(
+    exp: Experiment,
+    out_dir: str | Path | None = None,
+    *,
+    progress: Callable[[int, int], None] | None = None,
+    figures: bool | None = None,
+) -> tuple[TimeHistory, dict[str, Any]]:
+    """Simulate ``exp``; with ``out_dir``, write the files listed in the module docstring."""
+    out = Path(out_dir) if out_dir is not None else None
+    if out is not None:
+        out.mkdir(parents=True, exist_ok=True)
+        if exp.resolved is not None:
+            from dexik.config.yamlio import dump_yaml
+
+            (out / "config.resolved.yaml").write_text(dump_yaml(exp.resolved))
+    t0 = time.perf_counter()
+    history = simulate(
+        exp.controller,
+        exp.x0,
+        duration=exp.duration,
+        dt=exp.dt,
+        integrator=exp.integrator,
+        signals=exp.signals,
+        progress=progress,
+    )
+    total = time.perf_counter() - t0
+    metrics = compute_metrics(history, total_s=total, method=exp.method, backend=exp.backend)
+    metrics["name"] = exp.name
+    metrics["dt"] = exp.dt
+    metrics["duration"] = exp.duration
+    if out is not None:
+        write_timeseries(history, out / "timeseries.csv")
+        write_json(out / "metrics.json", metrics)
+        if exp.figures if figures is None else figures:
+            try:
+                from dexik import plots
+
+                plots.plot_run(
+                    history,
+                    exp.model,
+                    out,
+                    trajectory=exp.trajectory,
+                    gain_laws=exp.gain_laws or None,
+                    gif=exp.gif,
+                )
+            except ImportError as exc:  # pragma: no cover - matplotlib is a dependency
+                log.warning("figures skipped: %s", exc)
+    return history, metrics
+
+
+def read_timeseries(path: str | Path, variable_names: Sequence[str]) -> TimeHistory:
+    """Read a ``timeseries.csv`` written by :func:`run_experiment` back into a history."""
+    path = Path(path)
+    with path.open(newline="") as fh:
+        reader = csv.reader(fh)
+        header = next(reader)
+        rows = list(reader)
+    missing = [v for v in ("time", *variable_names) if v not in header]
+    if missing:
+        from dexik.exceptions import ConfigError
+
+        raise ConfigError(f"{path}: column {missing[0]!r} is missing; is this a dexik time series?")
+    col = {name: k for k, name in enumerate(header)}
+    status_col = col.get("status")
+    numeric = [[float(v) if k != status_col else 0.0 for k, v in enumerate(r)] for r in rows]
+    data = np.array(numeric, dtype=float).reshape(len(rows), len(header))
+    var_set = set(variable_names)
+    residual_keys = [h for h in header if h.startswith("residual.") or h == "pose_error"]
+    gain_keys = [h for h in header if h.startswith("gain.")]
+    signal_keys = [
+        h
+        for h in header
+        if h not in var_set
+        and h not in ("time", "status")
+        and h not in residual_keys
+        and h not in gain_keys
+    ]
+    statuses = [r[status_col] for r in rows] if status_col is not None else ["ok"] * len(rows)
+    zeros = np.zeros(len(rows))
+    return TimeHistory(
+        variable_names=list(variable_names),
+        time=data[:, col["time"]],
+        states=data[:, [col[v] for v in variable_names]],
+        signals={k: data[:, col[k]] for k in signal_keys},
+        residuals={k: data[:, col[k]] for k in residual_keys},
+        gains={k: data[:, col[k]] for k in gain_keys},
+        statuses=statuses,
+        step_times=zeros,
+        build_times=zeros,
+        solve_times=zeros,
+        failures=sum(1 for s in statuses if s == "failed"),
+    )
