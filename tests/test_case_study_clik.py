@@ -17,12 +17,19 @@ from dexik.solvers.nullspace import ClikSolver
 
 
 def _run(
-    secondary: bool, *, dt: float = 0.01, duration: float = 44.0, inverse: str = "pinv", gain: float = 100.0
+    secondary: bool,
+    *,
+    dt: float = 0.01,
+    duration: float = 44.0,
+    inverse: str = "pinv",
+    gain: float = 100.0,
 ) -> TimeHistory:
     model = bar_grasp()
     levels = bar_clik_levels(secondary=secondary, gain=gain)
     controller = Controller(model, levels, ClikSolver(inverse, "augmented"))
-    return simulate(controller, bar_initial_state(model), duration=duration, dt=dt, signals=bar_signals())
+    return simulate(
+        controller, bar_initial_state(model), duration=duration, dt=dt, signals=bar_signals()
+    )
 
 
 @pytest.fixture(scope="module")
@@ -42,7 +49,9 @@ def test_main_task_is_unaffected_at_velocity_level(runs: dict[str, TimeHistory])
         assert np.nanmax(h.residuals["residual.level0"]) < 1e-9
 
 
-def test_fig6_pose_error_same_with_and_without_secondary_tasks(runs: dict[str, TimeHistory]) -> None:
+def test_fig6_pose_error_same_with_and_without_secondary_tasks(
+    runs: dict[str, TimeHistory],
+) -> None:
     a, b = runs["without"].residuals["pose_error"], runs["with"].residuals["pose_error"]
     assert np.nanmax(a) < 1e-4 and np.nanmax(b) < 1e-4  # tracking error of the K = 100 loop
     # in discrete time they differ by the integration error only: second order terms of Euler
@@ -59,7 +68,9 @@ def test_fig8_tip_distance(runs: dict[str, TimeHistory]) -> None:
     assert runs["with"].signals["d13"].min() > 0.3
 
 
-def test_fig9_contacts_stay_near_the_middle_with_secondary_tasks(runs: dict[str, TimeHistory]) -> None:
+def test_fig9_contacts_stay_near_the_middle_with_secondary_tasks(
+    runs: dict[str, TimeHistory],
+) -> None:
     spread = {k: np.max(np.abs(h.signals["xi3"] - 0.0)) for k, h in runs.items()}
     assert runs["without"].signals["xi3"].min() < -0.3  # contact 3 slides far along the bar
     final = runs["with"]

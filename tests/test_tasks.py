@@ -55,7 +55,9 @@ def test_function_task_jacobians_match_finite_differences(task: FunctionTask) ->
         for j in range(x.size):
             d = np.zeros_like(x)
             d[j] = H
-            fd[:, j] = (task.function(_ctx(model, x + d))[0] - task.function(_ctx(model, x - d))[0]) / (2 * H)
+            fd[:, j] = (
+                task.function(_ctx(model, x + d))[0] - task.function(_ctx(model, x - d))[0]
+            ) / (2 * H)
         np.testing.assert_allclose(J, fd, atol=1e-7)
 
 
@@ -97,7 +99,11 @@ def test_case_study_gain_laws_activate_as_specified() -> None:
     x2[model.index("qA3")] = 1.3
     assert not a.rows(_ctx(model, x2)).active
     b = ContactDistanceTask(
-        "1", "3", absolute=True, reference=0.4, gain=SmoothStep(20, start=0.4, width=0.1, direction="below")
+        "1",
+        "3",
+        absolute=True,
+        reference=0.4,
+        gain=SmoothStep(20, start=0.4, width=0.1, direction="below"),
     )
     b.bind(model)
     assert not b.rows(_ctx(model, x)).active  # d = 0.7 > 0.4

@@ -1,0 +1,203 @@
+"""Every file in configs/ loads and runs; the YAML case study equals the Python scenario; the
+command line reports counts, writes results and rejects malformed files with a located error."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from dexik.cli import main
+from dexik.config.build import load_experiment
+from dexik.exceptions import ConfigError
+from dexik.experiment import read_timeseries, run_experiment
+from dexik.scenarios.bar import bar_grasp, bar_initial_state
+
+ROOT = Path(__file__).resolve().parents[1]
+CONFIGS = sorted((ROOT / "configs").glob("*.yaml"))
+
+
+def test_configs_exist() -> None:
+    names = {p.name for p in CONFIGS}
+    assert {
+        "bar_clik_primary.yaml",
+        "bar_clik_secondary.yaml",
+        "bar_clik_transpose.yaml",
+        "bar_hqp.yaml",
+    } <= names
+
+
+@pytest.mark.parametrize("path", CONFIGS, ids=lambda p: p.name)
+def test_every_config_runs_a_shortened_horizon(path: Path, tmp_path: Path) -> None:
+    exp = load_experiment(path, overrides=[f"simulation.duration={20 * _dt(path)}"], figures=False)
+    history, metrics = run_experiment(exp, tmp_path)
+    assert history.failure is None and metrics["failures"] == 0
+    assert metrics["steps"] == 21
+    assert np.all(np.isfinite(history.states))
+    assert (tmp_path / "timeseries.csv").exists() and (tmp_path / "metrics.json").exists()
+    assert not list(tmp_path.glob("*.partial"))
+
+
+def _dt(path: Path) -> float:
+    return float(load_experiment(path, figures=False).dt)
+
+
+def test_yaml_case_study_equals_the_python_scenario() -> None:
+    exp = load_experiment(ROOT / "configs" / "bar_clik_primary.yaml")
+    model = bar_grasp()
+    assert exp.model.variable_names == model.variable_names
+    np.testing.assert_allclose(exp.x0, bar_initial_state(model), atol=0)
+    for a, b in zip(
+        exp.model.evaluate(exp.x0).J_extended, model.evaluate(exp.x0).J_extended, strict=True
+    ):
+        np.testing.assert_allclose(a, b, atol=1e-14)
+    assert exp.dt == 0.001 and exp.duration == 44.0
+    pose, twist = exp.trajectory.sample(16.0)  # mid-arc, the same law as the Python builder
+    from dexik.trajectory import bimanual_bar_trajectory
+
+    ref_pose, ref_twist = bimanual_bar_trajectory().sample(16.0)
+    np.testing.assert_allclose(pose, ref_pose, atol=1e-12)
+    np.testing.assert_allclose(twist, ref_twist, atol=1e-12)
+
+
+def test_secondary_config_has_the_case_study_laws() -> None:
+    exp = load_experiment(ROOT / "configs" / "bar_clik_secondary.yaml")
+    laws = exp.gain_laws
+    q_on = math.pi / 2 - 0.10
+    assert laws["a_joint_limit"](q_on + 0.04) == pytest.approx(10 * 0.5)
+    assert laws["b_collision"](0.35) == pytest.approx(20 * 0.5)
+    assert laws["c_centering"](0.1) == pytest.approx(5.0)
+
+
+def test_inspect_json_reports_the_case_study_counts(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["inspect", str(ROOT / "configs" / "bar_clik_primary.yaml"), "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert {
+        k: data[k]
+        for k in (
+            "joints",
+            "contact_variables",
+            "variables",
+            "closure_constraints",
+            "dof",
+            "redundant",
+            "indeterminate",
+        )
+    } == {
+        "joints": 14,
+        "contact_variables": 6,
+        "variables": 20,
+        "closure_constraints": 9,
+        "dof": 11,
+        "redundant": True,
+        "indeterminate": False,
+    }
+
+
+def test_run_writes_results_and_plot_rereads_them(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    cfg = str(ROOT / "configs" / "bar_clik_secondary.yaml")
+    out = tmp_path / "run"
+    code = main(
+        [
+            "run",
+            cfg,
+            "--out",
+            str(out),
+            "--no-figures",
+            "--set",
+            "simulation.dt=0.01",
+            "--set",
+            "simulation.duration=2",
+        ]
+    )
+    assert code == 0
+    metrics = json.loads((out / "metrics.json").read_text())
+    for key in ("signals", "pose_error", "steps", "failures", "timing", "method", "backend"):
+        assert key in metrics
+    assert set(metrics["signals"]) == {"q3", "d13", "xi1", "xi3"}
+    assert set(metrics["signals"]["q3"]) == {"min", "max", "final", "t_at_min", "t_at_max"}
+    assert set(metrics["timing"]) == {"step_median_us", "step_p95_us", "total_s"}
+    assert metrics["steps"] == 201 and metrics["method"] == "clik"
+    resolved = (out / "config.resolved.yaml").read_text()
+    assert "dt: 0.01" in resolved
+    exp = load_experiment(out / "config.resolved.yaml")
+    h = read_timeseries(out / "timeseries.csv", exp.model.variable_names)
+    assert h.steps == 201
+    assert h.signals["q3"][0] == pytest.approx(1.5)
+    np.testing.assert_allclose(h.signals["d13"], h.states[:, 18] - h.states[:, 15], atol=1e-12)
+
+
+BAD = {
+    "unknown key": (
+        "simulation:\n",
+        "simulation:\n  dtt: 0.1\n",
+        "simulation.dtt",
+        "did you mean 'dt'",
+    ),
+    "off as a number": ("  dt: 0.001\n", "  dt: off\n", "simulation.dt", "expected"),
+    "unknown finger": (
+        "finger: tip3,",
+        "finger: tip9,",
+        "finger",
+        "unknown fingertip frame 'tip9'",
+    ),
+    "unknown joint in a task": (
+        "variable: qA3\n",
+        "variable: qA33\n",
+        "variable",
+        "unknown variable 'qA33'",
+    ),
+    "negative gain": ("scale: 20.0", "scale: -20.0", "scale", ">= 0"),
+    "unknown contact type": (
+        "type: hard, xi: 0.6,",
+        "type: sticky, xi: 0.6,",
+        "type",
+        "expected one of 'hard'",
+    ),
+    "duplicate key": ("  dt: 0.001\n", "  dt: 0.001\n  dt: 0.002\n", "dt", "duplicate key"),
+    "joints/lengths mismatch": (
+        "joints: [qA1, qA2, qA3], lengths: [1.0, 1.0, 1.0]",
+        "joints: [qA1, qA2, qA3], lengths: [1.0, 1.0]",
+        "lengths",
+        "must match",
+    ),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD), ids=str)
+def test_malformed_configs_are_rejected_with_file_line_and_key(
+    case: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    old, new, key, reason = BAD[case]
+    text = (ROOT / "configs" / "bar_clik_secondary.yaml").read_text()
+    assert old in text
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(text.replace(old, new, 1))
+    with pytest.raises(ConfigError) as info:
+        load_experiment(bad)
+    msg = str(info.value)
+    assert msg.startswith(f"{bad}:") and info.value.line is not None
+    assert key in msg and reason in msg
+    assert main(["inspect", str(bad)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith(f"dexik: {bad}:")
+
+
+def test_contact_that_does_not_close_is_rejected(tmp_path: Path) -> None:
+    text = (ROOT / "configs" / "bar_clik_primary.yaml").read_text()
+    bad = tmp_path / "open.yaml"
+    bad.write_text(text.replace("qA1: -0.7729573036", "qA1: -0.70"))
+    with pytest.raises(ConfigError, match=r"contact '1' does not close"):
+        load_experiment(bad)
+
+
+def test_schema_command_prints_json_schema(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["schema"]) == 0
+    schema = json.loads(capsys.readouterr().out)
+    assert schema["type"] == "object"
+    assert {"system", "levels", "resolution", "simulation"} <= set(schema["properties"])
