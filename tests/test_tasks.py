@@ -50,7 +50,7 @@ def test_function_task_jacobians_match_finite_differences(task: FunctionTask) ->
     model, states = _random_states()
     task.bind(model)
     for x in states:
-        g, J = task.function(_ctx(model, x))
+        _, J = task.function(_ctx(model, x))
         fd = np.zeros_like(J)
         for j in range(x.size):
             d = np.zeros_like(x)
@@ -152,7 +152,7 @@ def test_tasks_reject_unknown_names_and_bad_bounds() -> None:
         ContactDistanceTask("1", "2").bind(model)
     with pytest.raises(TaskError, match="unknown contact"):
         CenteringTask(["1", "9"], ["2"]).bind(model)
-    with pytest.raises(TaskError, match="lower 1.0 is above upper 0.0"):
+    with pytest.raises(TaskError, match=r"lower 1\.0 is above upper 0\.0"):
         JointLimitTask("qA3", mode="bound", lower=1.0, upper=0.0)
     with pytest.raises(TaskError, match="gamma"):
         JointLimitTask("qA3", mode="bound", upper=1.0, gamma=2.0)
