@@ -1,0 +1,1266 @@
+r"""Figures of a run and of a comparison of runs (the paper's §IV case study), and an animation.
+
+:func:`plot_run` writes the figures of one :class:`~dexik.simulate.TimeHistory`:
+
+==========================  ==========================================================================
+``fig3_snapshots.png``      the hand and the object at a few instants (planar: links as polylines
+                            from the joint positions, fingertips, the object outline placed at the
+                            pose computed through finger 1; spatial: a 3-D view of the links, the
+                            fingertips and the object frame)
+``fig4_path.png``           the object path: desired (trajectory) and actual (through finger 1)
+``fig5_gains.png``          the gain laws :math:`k(v)` of the secondary tasks against their variable,
+                            and the gains recorded over time (``history.gains``)
+``fig6_pose_error.png``     :math:`\frac1N\sum_i \lVert e_i \rVert` (``residuals["pose_error"]``)
+``fig7_q3.png``             joint 3 of gripper A with the limit :math:`\pi/2` (signal ``q3``)
+``fig8_d13.png``            :math:`d_{13} = \xi_3 - \xi_1` with the threshold 0.3 m (signal ``d13``)
+``fig9_contacts.png``       the contact abscissae :math:`\xi` of every contact over time (varying ones
+                            from the state, constant ones as flat lines)
+``fig_signals.png``         every recorded signal, one panel each
+``fig_residuals.png``       the residual of every priority level (log scale)
+``motion.gif``              the snapshots animated (subsampled, small dpi)
+==========================  ==========================================================================
+
+A figure whose data is missing (no trajectory, no ``q3`` signal, ...) is skipped with a log
+message, never an error. :func:`plot_comparison` overlays several runs as the paper does: the run
+without secondary tasks dashed, the run with them solid, a third one (e.g. HQP) solid in another
+colour (:func:`default_styles`).
+
+The object pose through finger i is that of eq. (9) of the paper (``GraspModel``:
+:math:`\phi_{o,i} = \phi_{f,i} + \theta_i - \alpha_i`, :math:`o_{o,i} = p_{f,i} - R(\phi_{o,i})
+c_i(\xi_i)`); the figures use finger 1, which equals every other finger while the closure holds.
+
+Only the Agg canvas is used (:class:`matplotlib.figure.Figure` with a ``FigureCanvasAgg``; pyplot
+is never imported, so no window opens and no global figure state is touched); the GIF is written
+by matplotlib's ``PillowWriter``.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, cast
+
+import numpy as np
+from matplotlib.animation import PillowWriter
+from matplotlib.axes import Axes
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
+from matplotlib.patches import Polygon
+from numpy.typing import NDArray
+from PIL import Image
+
+from dexik.exceptions import ModelError
+from dexik.kinematics.grasp import GraspModel
+from dexik.kinematics.surface import PlanarCircle, PlanarLine, Plane, Surface
+from dexik.simulate import TimeHistory
+from dexik.tasks.activation import Constant, GainLaw, Saturating
+from dexik.trajectory import Trajectory
+
+FloatArray = NDArray[np.float64]
+log = logging.getLogger(__name__)
+
+__all__ = [
+    "BAR_LENGTH",
+    "BAR_THICKNESS",
+    "DPI",
+    "NAMED_SIGNAL_FIGURES",
+    "GainLawSpec",
+    "HandGeometry",
+    "SignalFigure",
+    "contact_coordinates",
+    "default_styles",
+    "desired_path",
+    "figure_contacts",
+    "figure_gains",
+    "figure_path",
+    "figure_pose_error",
+    "figure_residuals",
+    "figure_signal",
+    "figure_signals_grid",
+    "figure_snapshots",
+    "gain_laws_from_tasks",
+    "hand_geometry",
+    "object_outline",
+    "object_path",
+    "plot_comparison",
+    "plot_run",
+    "write_motion_gif",
+]
+
+DPI = 110
+#: the bar of the case study (CASE_STUDY.md): drawn when the surfaces give no finite outline
+BAR_LENGTH = 1.6
+BAR_THICKNESS = 0.1
+TIME_LABEL = "time t [s]"
+#: at most this many states are evaluated for a path (subsampled evenly, last one kept)
+MAX_PATH_POINTS = 2000
+
+GainLawSpec = tuple[Callable[[float], float], tuple[float, float], str]
+"""``(law, (v_min, v_max), label of v)``: a gain law and the range of its variable to plot."""
+
+
+@dataclass(frozen=True)
+class SignalFigure:
+    """A figure of one recorded signal with horizontal reference lines ``(value, label)``."""
+
+    filename: str
+    signal: str
+    title: str
+    ylabel: str
+    references: tuple[tuple[float, str], ...] = ()
+
+
+NAMED_SIGNAL_FIGURES: tuple[SignalFigure, ...] = (
+    SignalFigure(
+        "fig7_q3.png",
+        "q3",
+        "Fig. 7 — joint 3 of gripper A (task a: joint limit)",
+        "q3 [rad]",
+        ((math.pi / 2, "limit π/2"),),
+    ),
+    SignalFigure(
+        "fig8_d13.png",
+        "d13",
+        "Fig. 8 — signed distance of tips 1 and 3 (task b)",
+        "d13 = ξ3 − ξ1 [m]",
+        ((0.3, "threshold 0.3 m"), (0.0, "tips coincide")),
+    ),
+)
+
+
+# ---------------------------------------------------------------------------------------------
+# Geometry
+# ---------------------------------------------------------------------------------------------
+
+
+def _new_figure(width: float, height: float) -> Figure:
+    fig = Figure(figsize=(width, height), dpi=DPI)
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def _convex_hull(points: FloatArray) -> FloatArray:
+    """Counter-clockwise convex hull of 2-D points (monotone chain); (k, 2)."""
+    pts = sorted({(round(float(p[0]), 12), round(float(p[1]), 12)) for p in points})
+    if len(pts) < 3:
+        return np.array(pts, dtype=float).reshape(-1, 2)
+
+    def cross(o: tuple[float, float], a: tuple[float, float], b: tuple[float, float]) -> float:
+        return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
+
+    lower: list[tuple[float, float]] = []
+    for p in pts:
+        while len(lower) >= 2 and cross(lower[-2], lower[-1], p) <= 0:
+            lower.pop()
+        lower.append(p)
+    upper: list[tuple[float, float]] = []
+    for p in reversed(pts):
+        while len(upper) >= 2 and cross(upper[-2], upper[-1], p) <= 0:
+            upper.pop()
+        upper.append(p)
+    return np.array(lower[:-1] + upper[:-1], dtype=float)
+
+
+def _bar_rectangle(length: float = BAR_LENGTH, thickness: float = BAR_THICKNESS) -> FloatArray:
+    a, b = 0.5 * length, 0.5 * thickness
+    return np.array([[-a, -b], [a, -b], [a, b], [-a, b]])
+
+
+def _surface_samples(surface: Surface) -> FloatArray | None:
+    """Points of a planar surface over its chart bounds (None if the bounds are not finite)."""
+    lo, hi = float(surface.lower[0]), float(surface.upper[0])
+    if isinstance(surface, PlanarCircle) and not (math.isfinite(lo) and math.isfinite(hi)):
+        lo, hi = -math.pi, math.pi
+    if not (math.isfinite(lo) and math.isfinite(hi)):
+        return None
+    count = 2 if isinstance(surface, PlanarLine) else 64
+    return np.array([surface.point(np.array([u])) for u in np.linspace(lo, hi, count)])
+
+
+def object_outline(model: GraspModel) -> FloatArray:
+    """The object's outline in the object frame, a closed polygon (k, 2) (planar models).
+
+    The convex hull of the contact surfaces sampled over their finite chart bounds: for the case
+    study's bar faces ``c(xi) = [xi, +-h/2]``, ``|xi| <= 0.8``, the rectangle 1.6 x 0.1 centred on
+    the object origin. When the surfaces are unbounded the bar of the case study
+    (:data:`BAR_LENGTH` x :data:`BAR_THICKNESS`) is used.
+    """
+    if not model.planar:
+        raise ModelError(f"object outline: grasp {model.name!r} is spatial; outlines are planar")
+    samples = [s for s in (_surface_samples(c.surface) for c in model.contacts) if s is not None]
+    if samples:
+        hull = _convex_hull(np.vstack(samples))
+        if hull.shape[0] >= 3:
+            return hull
+    log.debug(
+        "object outline: surfaces of %r are unbounded; drawing the case-study bar", model.name
+    )
+    return _bar_rectangle()
+
+
+@dataclass
+class HandGeometry:
+    """What a snapshot draws, in the world frame (d = 2 planar, 3 spatial).
+
+    ``links[k]`` is the polyline of the k-th fingertip frame of the hand (``link_names[k]``:
+    ``"finger <contact> (<frame>)"``, or the frame's name if no contact uses it): the origins of the joints on
+    its path from the root (forward kinematics, eq. 1), then the frame's origin. ``tips`` are the
+    fingertips of the contacts (``tip_names`` the contact names). The object pose
+    (``object_origin``, ``object_rotation``) is the one computed through finger 1; ``outline`` is
+    the object outline placed at that pose (planar only)."""
+
+    links: list[FloatArray]
+    link_names: list[str]
+    tips: FloatArray
+    tip_names: list[str]
+    object_origin: FloatArray
+    object_rotation: FloatArray
+    outline: FloatArray | None
+
+    def points(self) -> FloatArray:
+        """Every point drawn (for the axis limits)."""
+        parts = [*self.links, self.tips, self.object_origin.reshape(1, -1)]
+        if self.outline is not None:
+            parts.append(self.outline)
+        return np.vstack(parts)
+
+
+def _object_pose_through(
+    model: GraspModel, frames: Mapping[str, FloatArray], x: FloatArray, i: int = 0
+) -> tuple[FloatArray, FloatArray]:
+    """``(o_o,i, R_o,i)`` of eq. (9) through finger i, without the Jacobians (zero J6)."""
+    contact = model.contacts[i]
+    zero_jacobian = np.zeros((6, model.n_joints))
+    cs = contact.evaluate(frames[contact.frame], zero_jacobian, x[model.contact_slices[i]])
+    return np.asarray(cs.o_o, dtype=float), np.asarray(cs.R_o, dtype=float)
+
+
+def hand_geometry(
+    model: GraspModel, x: FloatArray, *, outline: FloatArray | None = None
+) -> HandGeometry:
+    """The geometry of a snapshot at state ``x`` (see :class:`HandGeometry`).
+
+    ``outline`` (planar): the object outline in the object frame, default :func:`object_outline`.
+    """
+    x = model.check_x(x)
+    kin = model.hand.forward(x[: model.n_joints])
+    d = 2 if model.planar else 3
+    contact_of = {c.frame: c.name for c in model.contacts}
+    links, names = [], []
+    for frame in model.hand.frames:
+        chain = model.hand.frame_chain[frame.name]
+        pts = [kin.joint_transforms[k][:d, 3] for k in chain]
+        pts.append(kin.frame_transforms[frame.name][:d, 3])
+        links.append(np.array(pts))
+        names.append(
+            f"finger {contact_of[frame.name]} ({frame.name})"
+            if frame.name in contact_of
+            else frame.name
+        )
+    tips = np.array([kin.frame_transforms[c.frame][:d, 3] for c in model.contacts])
+    origin, R = _object_pose_through(model, kin.frame_transforms, x)
+    placed = None
+    if model.planar:
+        shape = object_outline(model) if outline is None else np.asarray(outline, dtype=float)
+        placed = shape @ R.T + origin
+    return HandGeometry(
+        links=links,
+        link_names=names,
+        tips=tips,
+        tip_names=[c.name for c in model.contacts],
+        object_origin=origin,
+        object_rotation=R,
+        outline=placed,
+    )
+
+
+def _subsample(n: int, max_points: int | None) -> NDArray[np.intp]:
+    if max_points is None or n <= max_points:
+        return np.arange(n, dtype=np.intp)
+    idx = np.unique(np.linspace(0, n - 1, max_points).round().astype(np.intp))
+    return idx
+
+
+def object_path(
+    history: TimeHistory, model: GraspModel, *, max_points: int | None = MAX_PATH_POINTS
+) -> tuple[FloatArray, FloatArray]:
+    """The actual object path through finger 1: ``(t (k,), poses (k, 3))``.
+
+    Planar rows are ``(x, y, phi)``; spatial rows the origin ``(x, y, z)``. At most ``max_points``
+    states are evaluated, evenly subsampled (the first and last kept)."""
+    _check_history(history, model)
+    idx = _subsample(history.steps, max_points)
+    out = np.empty((idx.size, 3))
+    for row, k in enumerate(idx):
+        x = history.states[k]
+        kin = model.hand.forward(x[: model.n_joints])
+        o, R = _object_pose_through(model, kin.frame_transforms, x)
+        if model.planar:
+            out[row] = (o[0], o[1], math.atan2(float(R[1, 0]), float(R[0, 0])))
+        else:
+            out[row] = o
+    if model.planar and out.shape[0] > 1:
+        out[:, 2] = np.unwrap(out[:, 2])
+    return history.time[idx].copy(), out
+
+
+def desired_path(trajectory: Trajectory, times: FloatArray) -> FloatArray:
+    """The desired pose at ``times``: planar rows ``(x, y, phi)``, spatial rows the position."""
+    rows = []
+    for t in times:
+        pose, _ = trajectory.sample(float(t))
+        if isinstance(pose, tuple):
+            rows.append(np.asarray(pose[0], dtype=float)[:3])
+        else:
+            rows.append(np.asarray(pose, dtype=float)[:3])
+    return np.array(rows).reshape(len(rows), 3)
+
+
+@dataclass
+class ContactCoordinate:
+    """One chart coordinate of one contact over time (``varying`` False: a constant)."""
+
+    contact: str
+    label: str
+    values: FloatArray
+    varying: bool
+    unit: str
+    bounds: tuple[float, float]
+
+
+def _surface_unit(surface: Surface, k: int) -> str:
+    if isinstance(surface, PlanarLine | Plane):
+        return "m"
+    if isinstance(surface, PlanarCircle):
+        return "rad"
+    return "chart units"
+
+
+def contact_coordinates(history: TimeHistory, model: GraspModel) -> list[ContactCoordinate]:
+    """Every chart coordinate xi of every contact over the run (planar: ``ξ_i``; spatial: ``u_i``,
+    ``v_i``): from the state where the contact slides (point contact), else the constant."""
+    _check_history(history, model)
+    out = []
+    for c, sl in zip(model.contacts, model.contact_slices, strict=True):
+        eta = history.states[:, sl]
+        xi = np.tile(c.xi0, (history.steps, 1))
+        xi[:, c.xi_mask] = eta[:, c.n_theta :]
+        names = ["ξ"] if c.surface.dim == 1 else ["u", "v"]
+        for k, sym in enumerate(names):
+            out.append(
+                ContactCoordinate(
+                    contact=c.name,
+                    label=f"{sym}_{c.name}",
+                    values=xi[:, k].copy(),
+                    varying=bool(c.xi_mask[k]),
+                    unit=_surface_unit(c.surface, k),
+                    bounds=(float(c.surface.lower[k]), float(c.surface.upper[k])),
+                )
+            )
+    return out
+
+
+def _check_history(history: TimeHistory, model: GraspModel) -> None:
+    if history.states.ndim != 2 or history.states.shape[1] != model.n_variables:
+        raise ModelError(
+            f"plots: the history's states have shape {history.states.shape}, but grasp "
+            f"{model.name!r} has {model.n_variables} variables"
+        )
+
+
+# ---------------------------------------------------------------------------------------------
+# Styling helpers
+# ---------------------------------------------------------------------------------------------
+
+
+def _finish(ax: Axes, *, xlabel: str, ylabel: str, title: str | None = None) -> None:
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    if title:
+        ax.set_title(title)
+    ax.grid(True, alpha=0.35)
+
+
+def _legend(ax: Axes, **kwargs: Any) -> None:
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(fontsize="small", **kwargs)
+
+
+def _title(base: str, label: str | None) -> str:
+    return base if not label else f"{base} — {label}"
+
+
+def _finger_color(k: int) -> str:
+    return f"C{k % 10}"
+
+
+def _limits(points: FloatArray, margin: float = 0.08) -> list[tuple[float, float]]:
+    lo, hi = np.nanmin(points, axis=0), np.nanmax(points, axis=0)
+    span = max(float(np.max(hi - lo)), 1e-6)
+    pad = margin * span
+    return [(float(a) - pad, float(b) + pad) for a, b in zip(lo, hi, strict=True)]
+
+
+def _cube_limits(points: FloatArray) -> list[tuple[float, float]]:
+    lims = _limits(points)
+    half = max(0.5 * (b - a) for a, b in lims)
+    return [(0.5 * (a + b) - half, 0.5 * (a + b) + half) for a, b in lims]
+
+
+def _save(fig: Figure, path: Path, written: list[Path]) -> None:
+    fig.savefig(path, dpi=DPI)
+    written.append(path)
+    log.info("wrote %s", path)
+
+
+def _nearest_index(times: FloatArray, t: float) -> int:
+    return int(np.argmin(np.abs(times - t)))
+
+
+# ---------------------------------------------------------------------------------------------
+# Figures of one run
+# ---------------------------------------------------------------------------------------------
+
+
+def _draw_planar(
+    ax: Axes, geo: HandGeometry, *, legend_handles: list[Any] | None = None
+) -> tuple[list[Line2D], Line2D, Polygon | None]:
+    lines = []
+    for k, (pts, name) in enumerate(zip(geo.links, geo.link_names, strict=True)):
+        (line,) = ax.plot(
+            pts[:, 0], pts[:, 1], "-o", color=_finger_color(k), lw=2.2, ms=3.5, label=name
+        )
+        lines.append(line)
+        ax.plot(pts[0, 0], pts[0, 1], "s", color="0.2", ms=6)
+    (tips,) = ax.plot(geo.tips[:, 0], geo.tips[:, 1], "o", mfc="white", mec="k", ms=6, zorder=5)
+    patch = None
+    if geo.outline is not None:
+        patch = Polygon(geo.outline, closed=True, fc="0.82", ec="0.25", lw=1.2, zorder=1)
+        ax.add_patch(patch)
+    if legend_handles is not None:
+        legend_handles.extend(lines)
+        if patch is not None:
+            legend_handles.append(Polygon(np.zeros((3, 2)), fc="0.82", ec="0.25", label="object"))
+        legend_handles.append(
+            Line2D([], [], ls="none", marker="o", mfc="white", mec="k", label="fingertips")
+        )
+    return lines, tips, patch
+
+
+def _draw_spatial(ax: Any, geo: HandGeometry, scale: float) -> list[Any]:
+    artists = []
+    for k, (pts, name) in enumerate(zip(geo.links, geo.link_names, strict=True)):
+        (line,) = ax.plot(
+            pts[:, 0], pts[:, 1], pts[:, 2], "-o", color=_finger_color(k), lw=2, ms=3, label=name
+        )
+        artists.append(line)
+    (tips,) = ax.plot(
+        geo.tips[:, 0], geo.tips[:, 1], geo.tips[:, 2], "o", mfc="white", mec="k", ls="none"
+    )
+    artists.append(tips)
+    o = geo.object_origin
+    (origin,) = ax.plot([o[0]], [o[1]], [o[2]], "*", color="k", ms=10, label="object origin")
+    artists.append(origin)
+    for k, color in enumerate(("r", "g", "b")):
+        end = o + 0.15 * scale * geo.object_rotation[:, k]
+        (axis,) = ax.plot([o[0], end[0]], [o[1], end[1]], [o[2], end[2]], color=color, lw=1.5)
+        artists.append(axis)
+    return artists
+
+
+def _default_snapshot_times(history: TimeHistory, count: int = 6) -> list[float]:
+    if history.steps == 0:
+        return []
+    t0, t1 = float(history.time[0]), float(history.time[-1])
+    return [float(t) for t in np.linspace(t0, t1, min(count, history.steps))]
+
+
+def figure_snapshots(
+    history: TimeHistory,
+    model: GraspModel,
+    *,
+    times: Sequence[float] | None = None,
+    trajectory: Trajectory | None = None,
+    path: tuple[FloatArray, FloatArray] | None = None,
+    outline: FloatArray | None = None,
+    label: str | None = None,
+) -> Figure | None:
+    """Fig. 3: the hand and the object at ``times`` (default: six instants evenly spread), one
+    panel each, the desired path (if ``trajectory``) and the actual path so far in the background."""
+    times = _default_snapshot_times(history) if times is None else list(times)
+    if not times:
+        log.info("fig3: skipped, the history has no states")
+        return None
+    idx = [_nearest_index(history.time, t) for t in times]
+    geos = [hand_geometry(model, history.states[k], outline=outline) for k in idx]
+    if path is None:
+        path = object_path(history, model)
+    t_path, p_path = path
+    desired = None if trajectory is None else desired_path(trajectory, t_path)
+    n = len(geos)
+    ncols = min(n, 3)
+    nrows = math.ceil(n / ncols)
+    d = 2 if model.planar else 3
+    extent = [np.vstack([g.points() for g in geos]), p_path[:, :d]]
+    if desired is not None:
+        extent.append(desired[:, :d])
+    pts = np.vstack(extent)
+    handles: list[Any] = []
+    if model.planar:
+        fig = _new_figure(4.3 * ncols, 3.7 * nrows + 0.5)
+        (xlim, ylim) = _limits(pts)
+        for j, (k, geo) in enumerate(zip(idx, geos, strict=True)):
+            ax = fig.add_subplot(nrows, ncols, j + 1)
+            if desired is not None:
+                ax.plot(
+                    desired[:, 0], desired[:, 1], "--", color="0.55", lw=1, label="desired path"
+                )
+            upto = t_path <= history.time[k] + 1e-12
+            ax.plot(p_path[upto, 0], p_path[upto, 1], "-", color="k", lw=1, label="object path")
+            _draw_planar(ax, geo, legend_handles=handles if j == 0 else None)
+            ax.set_xlim(*xlim)
+            ax.set_ylim(*ylim)
+            ax.set_aspect("equal", adjustable="box")
+            _finish(
+                ax,
+                xlabel="x [m]" if j + ncols >= n else "",
+                ylabel="y [m]" if j % ncols == 0 else "",
+                title=f"t = {history.time[k]:.2f} s",
+            )
+            if j == 0:
+                handles.extend(ax.get_lines()[: (2 if desired is not None else 1)])
+    else:
+        fig = _new_figure(4.3 * ncols, 4.0 * nrows + 0.5)
+        lims = _cube_limits(pts)
+        scale = lims[0][1] - lims[0][0]
+        for j, (k, geo) in enumerate(zip(idx, geos, strict=True)):
+            ax3 = fig.add_subplot(nrows, ncols, j + 1, projection="3d")
+            if desired is not None:
+                ax3.plot(desired[:, 0], desired[:, 1], desired[:, 2], "--", color="0.55", lw=1)
+            artists = _draw_spatial(ax3, geo, scale)
+            if j == 0:
+                handles.extend(artists[: len(geo.links) + 2])
+            ax3.set_xlim(*lims[0])
+            ax3.set_ylim(*lims[1])
+            ax3.set_zlim(*lims[2])
+            ax3.set_box_aspect((1, 1, 1))
+            ax3.set_xlabel("x [m]")
+            ax3.set_ylabel("y [m]")
+            ax3.set_zlabel("z [m]")
+            ax3.set_title(f"t = {history.time[k]:.2f} s")
+    fig.suptitle(_title("Fig. 3 — snapshots of the hand and the object", label))
+    labelled = [h for h in handles if h.get_label() and not h.get_label().startswith("_")]
+    fig.legend(handles=labelled, loc="lower center", ncol=min(len(labelled), 7), fontsize="small")
+    fig.tight_layout(rect=(0, 0.06, 1, 1))
+    return fig
+
+
+def figure_path(
+    history: TimeHistory,
+    model: GraspModel,
+    *,
+    trajectory: Trajectory | None = None,
+    path: tuple[FloatArray, FloatArray] | None = None,
+    label: str | None = None,
+) -> Figure:
+    """Fig. 4: the object path, desired (``trajectory``, if given) and actual (through finger 1),
+    in the plane (or in 3-D) and per component over time."""
+    t, p = object_path(history, model) if path is None else path
+    desired = None if trajectory is None else desired_path(trajectory, t)
+    fig = _new_figure(11, 5.2)
+    grid = fig.add_gridspec(3, 2, width_ratios=(1.25, 1))
+    comps = ("x [m]", "y [m]", "φ [rad]") if model.planar else ("x [m]", "y [m]", "z [m]")
+    if model.planar:
+        ax = fig.add_subplot(grid[:, 0])
+        if desired is not None:
+            ax.plot(desired[:, 0], desired[:, 1], "--", color="k", lw=1.5, label="desired")
+        ax.plot(p[:, 0], p[:, 1], "-", color="C0", lw=1.5, label="actual (through finger 1)")
+        ax.plot(p[0, 0], p[0, 1], "o", color="C2", label="start")
+        ax.plot(p[-1, 0], p[-1, 1], "s", color="C3", label="end")
+        ax.set_aspect("equal", adjustable="datalim")
+        _finish(ax, xlabel="x [m]", ylabel="y [m]", title="object path in the plane")
+        _legend(ax)
+    else:
+        ax3: Any = fig.add_subplot(grid[:, 0], projection="3d")
+        if desired is not None:
+            ax3.plot(desired[:, 0], desired[:, 1], desired[:, 2], "--", color="k", label="desired")
+        ax3.plot(p[:, 0], p[:, 1], p[:, 2], "-", color="C0", label="actual (through finger 1)")
+        ax3.set_xlabel("x [m]")
+        ax3.set_ylabel("y [m]")
+        ax3.set_zlabel("z [m]")
+        ax3.set_title("object path")
+        ax3.legend(fontsize="small")
+    for k, name in enumerate(comps):
+        axk = fig.add_subplot(grid[k, 1])
+        if desired is not None:
+            axk.plot(t, desired[:, k], "--", color="k", lw=1.2, label="desired")
+        axk.plot(t, p[:, k], "-", color="C0", lw=1.2, label="actual")
+        _finish(axk, xlabel=TIME_LABEL if k == 2 else "", ylabel=name)
+        if k == 0:
+            _legend(axk, loc="best")
+    fig.suptitle(_title("Fig. 4 — object path", label))
+    fig.tight_layout()
+    return fig
+
+
+def _law_description(law: Callable[[float], float]) -> str:
+    describe = getattr(law, "describe", None)
+    if callable(describe):
+        try:
+            return str(describe())
+        except Exception:  # pragma: no cover - a user law with a broken describe
+            return ""
+    return ""
+
+
+def figure_gains(
+    history: TimeHistory,
+    gain_laws: Mapping[str, GainLawSpec] | None = None,
+    *,
+    label: str | None = None,
+) -> Figure | None:
+    """Fig. 5: each gain law ``k(v)`` over its variable range (top row) and the gains recorded
+    over time (bottom). With ``gain_laws`` only those tasks' gains are drawn over time; without,
+    every gain that varies during the run (else every gain)."""
+    laws = dict(gain_laws or {})
+    gains = {k.removeprefix("gain."): v for k, v in history.gains.items()}
+    if laws:
+        shown = {k: gains[k] for k in laws if k in gains}
+    else:
+        varying = {k: v for k, v in gains.items() if np.nanmax(v) - np.nanmin(v) > 0}
+        shown = varying or gains
+    if not laws and not shown:
+        log.info("fig5: skipped, no gain laws given and no gains recorded")
+        return None
+    ncols = max(len(laws), 1)
+    fig = _new_figure(max(3.6 * ncols, 8.0), 7.0 if laws else 4.0)
+    nrows = 2 if laws and shown else 1
+    grid = fig.add_gridspec(nrows, ncols)
+    colors = {name: _finger_color(k) for k, name in enumerate(sorted(set(laws) | set(shown)))}
+    for j, (name, (law, (v0, v1), vlabel)) in enumerate(laws.items()):
+        ax = fig.add_subplot(grid[0, j])
+        v = np.linspace(float(v0), float(v1), 400)
+        k = np.array([float(law(float(u))) for u in v])
+        ax.plot(v, k, color=colors[name], lw=2, label=_law_description(law) or name)
+        _finish(ax, xlabel=vlabel, ylabel="gain k [1/s]", title=name)
+        _legend(ax, loc="best")
+    if shown:
+        ax = fig.add_subplot(grid[nrows - 1, :])
+        for name, values in shown.items():
+            ax.plot(history.time, values, color=colors[name], lw=1.5, label=name)
+        _finish(ax, xlabel=TIME_LABEL, ylabel="gain k [1/s]", title="gains over time")
+        _legend(ax, loc="best")
+    else:
+        log.info("fig5: no gains recorded for %s; drawing the laws only", list(laws))
+    fig.suptitle(_title("Fig. 5 — gain laws and gains of the secondary tasks", label))
+    fig.tight_layout()
+    return fig
+
+
+def figure_pose_error(history: TimeHistory, *, label: str | None = None) -> Figure | None:
+    """Fig. 6: the mean over the fingers of the object pose-error norms ``||e_i||``."""
+    if "pose_error" not in history.residuals:
+        log.info("fig6: skipped, the history has no 'pose_error' (no object pose task)")
+        return None
+    fig = _new_figure(8, 4)
+    ax = fig.add_subplot()
+    ax.plot(history.time, history.residuals["pose_error"], color="C0", lw=1.5, label="pose error")
+    ax.ticklabel_format(axis="y", style="sci", scilimits=(-3, 3))
+    _finish(
+        ax,
+        xlabel=TIME_LABEL,
+        ylabel="mean over fingers of ‖e_i‖ [m, rad]",
+        title=_title("Fig. 6 — object pose error", label),
+    )
+    _legend(ax)
+    fig.tight_layout()
+    return fig
+
+
+def figure_signal(
+    history: TimeHistory, spec: SignalFigure, *, label: str | None = None
+) -> Figure | None:
+    """One recorded signal over time with the horizontal reference lines of ``spec``."""
+    if spec.signal not in history.signals:
+        log.info("%s: skipped, the history has no signal %r", spec.filename, spec.signal)
+        return None
+    fig = _new_figure(8, 4)
+    ax = fig.add_subplot()
+    ax.plot(history.time, history.signals[spec.signal], color="C0", lw=1.6, label=spec.signal)
+    for k, (value, text) in enumerate(spec.references):
+        ax.axhline(value, color=("C3", "0.4", "C2")[k % 3], ls=":", lw=1.4, label=text)
+    _finish(ax, xlabel=TIME_LABEL, ylabel=spec.ylabel, title=_title(spec.title, label))
+    _legend(ax, loc="best")
+    fig.tight_layout()
+    return fig
+
+
+def figure_contacts(history: TimeHistory, model: GraspModel, *, label: str | None = None) -> Figure:
+    """Fig. 9: the chart coordinate(s) of every contact over time; constants as flat dashed lines,
+    the finite ends of the surfaces as dotted grey lines."""
+    coords = contact_coordinates(history, model)
+    dims = 1 if model.planar else 2
+    fig = _new_figure(9.5, 4.2 * dims)
+    axes = [fig.add_subplot(dims, 1, k + 1) for k in range(dims)]
+    color = {c.name: _finger_color(k) for k, c in enumerate(model.contacts)}
+    ends: list[set[float]] = [set() for _ in range(dims)]
+    for c in coords:
+        k = 0 if c.label.startswith(("ξ", "u")) else 1
+        ls = "-" if c.varying else "--"
+        text = c.label if c.varying else f"{c.label} (constant)"
+        axes[k].plot(history.time, c.values, ls=ls, color=color[c.contact], lw=1.6, label=text)
+        ends[k].update(b for b in c.bounds if math.isfinite(b))
+    for k, ax in enumerate(axes):
+        for j, b in enumerate(sorted(ends[k])):
+            ax.axhline(b, color="0.5", ls=":", lw=1, label="surface ends" if j == 0 else None)
+        units = {c.unit for c in coords if (0 if c.label.startswith(("ξ", "u")) else 1) == k}
+        unit = units.pop() if len(units) == 1 else "chart units"
+        name = "ξ" if model.planar else ("u", "v")[k]
+        _finish(ax, xlabel=TIME_LABEL, ylabel=f"contact coordinate {name} [{unit}]")
+        _legend(ax, loc="center left", bbox_to_anchor=(1.01, 0.5))
+    axes[0].set_title(_title("Fig. 9 — contact coordinates on the object surface", label))
+    fig.tight_layout()
+    return fig
+
+
+def _signal_unit(name: str) -> str:
+    """A guess of a generic signal's unit from its name (joints q*, angles theta* in rad; contact
+    coordinates xi* and distances d* in m)."""
+    low = name.lower()
+    if low.startswith(("q", "theta", "phi")):
+        return " [rad]"
+    if low.startswith(("xi", "d", "x", "y", "z")):
+        return " [m]"
+    return ""
+
+
+def figure_signals_grid(history: TimeHistory, *, label: str | None = None) -> Figure | None:
+    """Every recorded signal, one panel each (two columns)."""
+    names = list(history.signals)
+    if not names:
+        log.info("fig_signals: skipped, the history has no signals")
+        return None
+    ncols = 1 if len(names) == 1 else 2
+    nrows = math.ceil(len(names) / ncols)
+    fig = _new_figure(5.0 * ncols, 2.6 * nrows + 0.4)
+    for j, name in enumerate(names):
+        ax = fig.add_subplot(nrows, ncols, j + 1)
+        ax.plot(history.time, history.signals[name], color=_finger_color(j), lw=1.4)
+        _finish(ax, xlabel=TIME_LABEL, ylabel=name + _signal_unit(name), title=name)
+    fig.suptitle(_title("recorded signals", label))
+    fig.tight_layout()
+    return fig
+
+
+def figure_residuals(history: TimeHistory, *, label: str | None = None) -> Figure | None:
+    """The residual of every priority level, ``residual.<level>``, on a log scale (floored at
+    1e-16 so that an exactly met level stays visible)."""
+    keys = [k for k in history.residuals if k.startswith("residual.")]
+    if not keys:
+        log.info("fig_residuals: skipped, the history has no level residuals")
+        return None
+    fig = _new_figure(8, 4)
+    ax = fig.add_subplot()
+    for j, key in enumerate(keys):
+        values = np.maximum(np.abs(history.residuals[key]), 1e-16)
+        ax.semilogy(history.time, values, color=_finger_color(j), lw=1.3, label=key[9:])
+    _finish(
+        ax,
+        xlabel=TIME_LABEL,
+        ylabel="level residual ‖J_k ẋ − v_k‖ (floored at 1e-16)",
+        title=_title("residual of every priority level", label),
+    )
+    _legend(ax, loc="best")
+    fig.tight_layout()
+    return fig
+
+
+class _BlitPillowWriter(PillowWriter):
+    """matplotlib's ``PillowWriter`` fed by blitting: the static background (axes, ticks,
+    legend, desired path) is rendered once, and each frame redraws only the moving artists onto
+    it, so a frame costs a few milliseconds instead of a full draw. The GIF itself is written by
+    ``PillowWriter.finish``."""
+
+    _frames: list[Image.Image]
+
+    def __init__(self, *, fps: int, artists: Sequence[Any]) -> None:
+        super().__init__(fps=fps)
+        self._artists = list(artists)
+        self._background: Any = None
+
+    def setup(self, fig: Figure, outfile: Any, dpi: float | None = None) -> None:
+        super().setup(fig, outfile, dpi=dpi)
+        canvas = FigureCanvasAgg(fig) if not isinstance(fig.canvas, FigureCanvasAgg) else fig.canvas
+        for artist in self._artists:
+            artist.set_animated(True)
+        canvas.draw()
+        self._background = canvas.copy_from_bbox(fig.bbox)
+
+    def grab_frame(self, **savefig_kwargs: Any) -> None:
+        canvas = cast(FigureCanvasAgg, self.fig.canvas)  # attached in setup()
+        canvas.restore_region(self._background)
+        for artist in self._artists:
+            artist.axes.draw_artist(artist)
+        rgba = np.asarray(canvas.buffer_rgba())
+        self._frames.append(Image.fromarray(rgba[..., :3].copy(), mode="RGB"))
+
+
+def write_motion_gif(
+    history: TimeHistory,
+    model: GraspModel,
+    path: str | Path,
+    *,
+    trajectory: Trajectory | None = None,
+    max_frames: int = 120,
+    fps: int = 15,
+    dpi: int = 72,
+    outline: FloatArray | None = None,
+    label: str | None = None,
+) -> Path | None:
+    """An animated GIF of the snapshots: at most ``max_frames`` states, evenly subsampled (first
+    and last kept), drawn at ``dpi`` and written with matplotlib's ``PillowWriter`` (planar:
+    blitted frames; spatial: a full 3-D redraw per frame)."""
+    if history.steps == 0:
+        log.info("motion.gif: skipped, the history has no states")
+        return None
+    path = Path(path)
+    idx = _subsample(history.steps, max(2, int(max_frames)))
+    geos = [hand_geometry(model, history.states[k], outline=outline) for k in idx]
+    t_path, p_path = object_path(history, model)
+    desired = None if trajectory is None else desired_path(trajectory, t_path)
+    d = 2 if model.planar else 3
+    extent = [np.vstack([g.points() for g in geos]), p_path[:, :d]]
+    if desired is not None:
+        extent.append(desired[:, :d])
+    pts = np.vstack(extent)
+    fig = Figure(figsize=(6.0, 5.0), dpi=dpi)
+    FigureCanvasAgg(fig)
+    if model.planar:
+        ax = fig.add_subplot()
+        (xlim, ylim) = _limits(pts)
+        if desired is not None:
+            ax.plot(desired[:, 0], desired[:, 1], "--", color="0.55", lw=1, label="desired path")
+        (trace,) = ax.plot([], [], "-", color="k", lw=1, label="object path")
+        lines, tips, patch = _draw_planar(ax, geos[0])
+        clock = ax.text(0.02, 0.97, "", transform=ax.transAxes, va="top", fontsize="small")
+        ax.set_xlim(*xlim)
+        ax.set_ylim(*ylim)
+        ax.set_aspect("equal", adjustable="box")
+        _finish(ax, xlabel="x [m]", ylabel="y [m]", title=_title("motion", label))
+        path_handles = [
+            h for h in ax.get_lines() if h.get_label() in ("desired path", "object path")
+        ]
+        ax.legend(handles=path_handles, loc="lower left", fontsize="x-small")
+        fig.tight_layout()
+        moving: list[Any] = [trace, *lines, tips, clock]
+        if patch is not None:
+            moving.insert(1, patch)
+        writer: PillowWriter = _BlitPillowWriter(fps=fps, artists=moving)
+        with writer.saving(fig, str(path), dpi):
+            for k, geo in zip(idx, geos, strict=True):
+                for line, pts_k in zip(lines, geo.links, strict=True):
+                    line.set_data(pts_k[:, 0], pts_k[:, 1])
+                tips.set_data(geo.tips[:, 0], geo.tips[:, 1])
+                if patch is not None and geo.outline is not None:
+                    patch.set_xy(geo.outline)
+                upto = t_path <= history.time[k] + 1e-12
+                trace.set_data(p_path[upto, 0], p_path[upto, 1])
+                clock.set_text(f"t = {history.time[k]:.2f} s")
+                writer.grab_frame()
+    else:
+        ax3: Any = fig.add_subplot(projection="3d")
+        lims = _cube_limits(pts)
+        scale = lims[0][1] - lims[0][0]
+        writer = PillowWriter(fps=fps)
+        with writer.saving(fig, str(path), dpi):
+            for k, geo in zip(idx, geos, strict=True):
+                ax3.cla()
+                if desired is not None:
+                    ax3.plot(desired[:, 0], desired[:, 1], desired[:, 2], "--", color="0.55")
+                _draw_spatial(ax3, geo, scale)
+                ax3.set_xlim(*lims[0])
+                ax3.set_ylim(*lims[1])
+                ax3.set_zlim(*lims[2])
+                ax3.set_box_aspect((1, 1, 1))
+                ax3.set_xlabel("x [m]")
+                ax3.set_ylabel("y [m]")
+                ax3.set_zlabel("z [m]")
+                ax3.set_title(_title(f"t = {history.time[k]:.2f} s", label))
+                writer.grab_frame()
+    log.info("wrote %s (%d frames)", path, idx.size)
+    return path
+
+
+def plot_run(
+    history: TimeHistory,
+    model: GraspModel,
+    out_dir: str | Path,
+    *,
+    trajectory: Trajectory | None = None,
+    gain_laws: Mapping[str, GainLawSpec] | None = None,
+    snapshot_times: Sequence[float] | None = None,
+    gif: bool = True,
+    max_gif_frames: int = 120,
+    object_outline: FloatArray | None = None,
+    label: str | None = None,
+) -> list[Path]:
+    """Write the figures of one run into ``out_dir`` (created) and return the paths written.
+
+    See the module docstring for the files. ``trajectory`` gives the desired path (Fig. 3, 4),
+    ``gain_laws`` maps a task name to ``(law, (v_min, v_max), label)`` (Fig. 5; see
+    :func:`gain_laws_from_tasks`), ``snapshot_times`` the instants of Fig. 3 (default six evenly
+    spread), ``object_outline`` the object's polygon in the object frame (planar; default
+    :func:`object_outline`), ``label`` is appended to the titles. Missing data skips a figure
+    with a log message.
+    """
+    _check_history(history, model)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    if history.failure:
+        log.warning("plotting a run that failed: %s", history.failure)
+    written: list[Path] = []
+    path = object_path(history, model)
+    figures: list[tuple[str, Figure | None]] = [
+        (
+            "fig3_snapshots.png",
+            figure_snapshots(
+                history,
+                model,
+                times=snapshot_times,
+                trajectory=trajectory,
+                path=path,
+                outline=object_outline,
+                label=label,
+            ),
+        ),
+        (
+            "fig4_path.png",
+            figure_path(history, model, trajectory=trajectory, path=path, label=label),
+        ),
+        ("fig5_gains.png", figure_gains(history, gain_laws, label=label)),
+        ("fig6_pose_error.png", figure_pose_error(history, label=label)),
+    ]
+    figures += [(s.filename, figure_signal(history, s, label=label)) for s in NAMED_SIGNAL_FIGURES]
+    figures += [
+        ("fig9_contacts.png", figure_contacts(history, model, label=label)),
+        ("fig_signals.png", figure_signals_grid(history, label=label)),
+        ("fig_residuals.png", figure_residuals(history, label=label)),
+    ]
+    for name, fig in figures:
+        if fig is not None:
+            _save(fig, out / name, written)
+    if gif:
+        gif_path = write_motion_gif(
+            history,
+            model,
+            out / "motion.gif",
+            trajectory=trajectory,
+            max_frames=max_gif_frames,
+            outline=object_outline,
+            label=label,
+        )
+        if gif_path is not None:
+            written.append(gif_path)
+    return written
+
+
+# ---------------------------------------------------------------------------------------------
+# Gain laws of a task stack
+# ---------------------------------------------------------------------------------------------
+
+
+def _law_range(law: GainLaw) -> tuple[float, float]:
+    start = float(getattr(law, "start", 0.0))
+    width = float(getattr(law, "width", 1.0))
+    if isinstance(law, Saturating):
+        return (start, start + 2.0 * width)
+    if getattr(law, "direction", "above") == "below":
+        return (start - 2.0 * width, start + 1.0 * width)
+    return (start - 1.0 * width, start + 2.0 * width)
+
+
+def gain_laws_from_tasks(tasks: Iterable[object]) -> dict[str, GainLawSpec]:
+    """The ``gain_laws`` argument of :func:`plot_run` for the tasks with a variable gain law.
+
+    Tasks whose ``gain`` is a :class:`~dexik.tasks.activation.GainLaw` other than a constant are
+    kept; the variable range spans the law's transition with a margin (one ``width`` before the
+    start, two after; ``[start, start + 2 width]`` for a saturating law), and the variable is
+    named after the task (a joint name, ``d_ab`` for a contact distance, ``‖e‖`` for an error
+    norm)."""
+    out: dict[str, GainLawSpec] = {}
+    for task in tasks:
+        law = getattr(task, "gain", None)
+        name = getattr(task, "name", None)
+        if not isinstance(law, GainLaw) or isinstance(law, Constant) or not isinstance(name, str):
+            continue
+        gain_input = getattr(task, "gain_input", "value")
+        variable = getattr(task, "variable", None)
+        if gain_input == "error_norm":
+            vlabel = "task error norm ‖e‖"
+        elif isinstance(variable, str):
+            vlabel = f"{variable} [rad]" if variable.startswith("q") else variable
+        elif hasattr(task, "a") and hasattr(task, "b"):
+            bars = getattr(task, "absolute", False)
+            a, b = task.a, task.b
+            vlabel = f"|ξ{b} − ξ{a}| [m]" if bars else f"ξ{b} − ξ{a} [m]"
+        else:
+            vlabel = "task variable v"
+        out[name] = (law, _law_range(law), vlabel)
+    return out
+
+
+# ---------------------------------------------------------------------------------------------
+# Comparison of runs
+# ---------------------------------------------------------------------------------------------
+
+
+def default_styles(names: Sequence[str]) -> dict[str, dict[str, Any]]:
+    """Line styles as in the paper: a run whose name says it has no secondary tasks (contains
+    ``without``, ``primary``, ``no_secondary`` or ``nosec``) dashed, the others solid; an ``hqp``
+    run, and any further run, in its own colour."""
+    styles: dict[str, dict[str, Any]] = {}
+    palette = iter(["C1", "C2", "C4", "C5", "C6", "C7", "C8", "C9"])
+    for name in names:
+        low = name.lower()
+        if any(w in low for w in ("without", "primary", "no_secondary", "nosec")):
+            styles[name] = {"color": "C0", "ls": "--", "lw": 1.8}
+        else:
+            styles[name] = {"color": "C2" if "hqp" in low else "", "ls": "-", "lw": 1.5}
+    used = {s["color"] for s in styles.values() if s["color"]}
+    for name in names:
+        if not styles[name]["color"]:
+            color = next(palette)
+            while color in used:
+                color = next(palette)
+            styles[name]["color"] = color
+            used.add(color)
+    return styles
+
+
+def _styles(names: Sequence[str], styles: Mapping[str, Mapping[str, Any]] | None) -> dict[str, Any]:
+    out = default_styles(names)
+    for name, style in (styles or {}).items():
+        if name in out:
+            out[name] = {**out[name], **dict(style)}
+    return out
+
+
+def _compare_series(
+    histories: Mapping[str, TimeHistory],
+    styles: Mapping[str, Mapping[str, Any]],
+    key: str,
+    source: str,
+    *,
+    title: str,
+    ylabel: str,
+    references: Sequence[tuple[float, str]] = (),
+    difference: bool = False,
+) -> Figure | None:
+    runs = {
+        name: getattr(h, source)[key] for name, h in histories.items() if key in getattr(h, source)
+    }
+    if not runs:
+        log.info("comparison of %r: skipped, no run has it", key)
+        return None
+    missing = [name for name in histories if name not in runs]
+    if missing:
+        log.info("comparison of %r: runs %s do not have it", key, missing)
+    ref_name = next(iter(runs))
+    ref_t = histories[ref_name].time
+    others = [
+        n
+        for n in runs
+        if n != ref_name
+        and histories[n].time.shape == ref_t.shape
+        and np.allclose(histories[n].time, ref_t)
+    ]
+    two = difference and bool(others)
+    fig = _new_figure(8, 6.2 if two else 4.2)
+    ax = fig.add_subplot(2 if two else 1, 1, 1)
+    for name, values in runs.items():
+        ax.plot(histories[name].time, values, label=name, **styles[name])
+    for k, (value, text) in enumerate(references):
+        ax.axhline(value, color=("C3", "0.4", "C2")[k % 3], ls=":", lw=1.4, label=text)
+    _finish(ax, xlabel="" if two else TIME_LABEL, ylabel=ylabel, title=title)
+    _legend(ax, loc="best")
+    if two:
+        axd = fig.add_subplot(2, 1, 2, sharex=ax)
+        for name in others:
+            axd.plot(
+                ref_t, runs[name] - runs[ref_name], label=f"{name} − {ref_name}", **styles[name]
+            )
+        axd.ticklabel_format(axis="y", style="sci", scilimits=(-3, 3))
+        _finish(axd, xlabel=TIME_LABEL, ylabel=f"difference to {ref_name!r}")
+        _legend(axd, loc="best")
+    fig.tight_layout()
+    return fig
+
+
+def _contact_series(
+    history: TimeHistory, model: GraspModel | None
+) -> list[tuple[str, FloatArray, bool]]:
+    """``(label, values, varying)`` of every contact coordinate: from the model if given, else
+    from the variables named ``xi_*``, ``u_*``, ``v_*``."""
+    if model is not None and history.states.shape[1:] == (model.n_variables,):
+        return [(c.label, c.values, c.varying) for c in contact_coordinates(history, model)]
+    out = []
+    for j, name in enumerate(history.variable_names):
+        for prefix, sym in (("xi_", "ξ"), ("u_", "u"), ("v_", "v")):
+            if name.startswith(prefix):
+                out.append((f"{sym}_{name[len(prefix) :]}", history.states[:, j], True))
+    return out
+
+
+def _figure_compare_contacts(
+    histories: Mapping[str, TimeHistory],
+    styles: Mapping[str, Mapping[str, Any]],
+    model: GraspModel | None,
+) -> Figure | None:
+    series = {name: _contact_series(h, model) for name, h in histories.items()}
+    labels: list[str] = []
+    for rows in series.values():
+        for lab, _, varying in rows:
+            if varying and lab not in labels:
+                labels.append(lab)
+    if not labels:
+        log.info("comparison of contacts: skipped, no run has a sliding contact coordinate")
+        return None
+    constants: dict[str, float] = {}
+    for rows in series.values():
+        for lab, values, varying in rows:
+            if not varying:
+                constants.setdefault(lab, float(values[0]))
+    fig = _new_figure(8, 2.9 * len(labels) + 0.6)
+    first: Axes | None = None
+    for j, lab in enumerate(labels):
+        ax = fig.add_subplot(len(labels), 1, j + 1, sharex=first)
+        first = first or ax
+        for name, rows in series.items():
+            for row_label, values, _ in rows:
+                if row_label == lab:
+                    ax.plot(histories[name].time, values, label=name, **styles[name])
+        for clab, value in sorted(constants.items()):
+            ax.axhline(value, color="0.55", ls="-.", lw=1.0)
+            ax.annotate(
+                f"{clab} (constant)",
+                (0.995, value),
+                xycoords=("axes fraction", "data"),
+                ha="right",
+                va="bottom",
+                fontsize="x-small",
+                color="0.35",
+            )
+        last = j == len(labels) - 1
+        _finish(ax, xlabel=TIME_LABEL if last else "", ylabel=f"{lab} [m]", title=lab)
+        _legend(ax, loc="best", ncol=2)
+    fig.suptitle("Fig. 9 — contact coordinates, runs compared")
+    fig.tight_layout()
+    return fig
+
+
+def _figure_compare_path(
+    histories: Mapping[str, TimeHistory],
+    styles: Mapping[str, Mapping[str, Any]],
+    model: GraspModel,
+    trajectory: Trajectory | None,
+) -> Figure | None:
+    paths = {
+        name: object_path(h, model)
+        for name, h in histories.items()
+        if h.states.shape[1:] == (model.n_variables,)
+    }
+    if not paths:
+        log.info("comparison of paths: skipped, no run matches grasp %r", model.name)
+        return None
+    fig = _new_figure(7, 6)
+    if model.planar:
+        ax = fig.add_subplot()
+        if trajectory is not None:
+            t = next(iter(paths.values()))[0]
+            desired = desired_path(trajectory, t)
+            ax.plot(desired[:, 0], desired[:, 1], color="k", lw=3, alpha=0.25, label="desired")
+        for name, (_, p) in paths.items():
+            ax.plot(p[:, 0], p[:, 1], label=name, **styles[name])
+        ax.set_aspect("equal", adjustable="datalim")
+        _finish(ax, xlabel="x [m]", ylabel="y [m]", title="Fig. 4 — object path, runs compared")
+        _legend(ax, loc="best")
+    else:
+        ax3: Any = fig.add_subplot(projection="3d")
+        for name, (_, p) in paths.items():
+            ax3.plot(p[:, 0], p[:, 1], p[:, 2], label=name, **styles[name])
+        ax3.set_xlabel("x [m]")
+        ax3.set_ylabel("y [m]")
+        ax3.set_zlabel("z [m]")
+        ax3.set_title("object path, runs compared")
+        ax3.legend(fontsize="small")
+    fig.tight_layout()
+    return fig
+
+
+def plot_comparison(
+    histories: Mapping[str, TimeHistory],
+    out_dir: str | Path,
+    *,
+    styles: Mapping[str, Mapping[str, Any]] | None = None,
+    model: GraspModel | None = None,
+    trajectory: Trajectory | None = None,
+) -> list[Path]:
+    """Overlay several runs (name -> history) as the paper does and return the paths written.
+
+    Files: ``fig6_pose_error_comparison.png`` (with the difference of every run to the first
+    one, which the paper's claim says is integration error only), ``fig7_q3_comparison.png``,
+    ``fig8_d13_comparison.png``, ``fig9_contacts_comparison.png`` and, when ``model`` is given,
+    ``fig4_path_comparison.png`` (the object pose needs the model; ``trajectory`` adds the
+    desired path). ``styles`` overrides :func:`default_styles` per run (matplotlib line
+    keywords). A figure whose data no run has is skipped with a log message."""
+    if not histories:
+        log.info("plot_comparison: no runs given, nothing written")
+        return []
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    st = _styles(list(histories), styles)
+    written: list[Path] = []
+    figures: list[tuple[str, Figure | None]] = [
+        (
+            "fig6_pose_error_comparison.png",
+            _compare_series(
+                histories,
+                st,
+                "pose_error",
+                "residuals",
+                title="Fig. 6 — object pose error, runs compared",
+                ylabel="mean over fingers of ‖e_i‖ [m, rad]",
+                difference=True,
+            ),
+        )
+    ]
+    for spec in NAMED_SIGNAL_FIGURES:
+        figures.append(
+            (
+                spec.filename.replace(".png", "_comparison.png"),
+                _compare_series(
+                    histories,
+                    st,
+                    spec.signal,
+                    "signals",
+                    title=spec.title + ", runs compared",
+                    ylabel=spec.ylabel,
+                    references=spec.references,
+                ),
+            )
+        )
+    figures.append(("fig9_contacts_comparison.png", _figure_compare_contacts(histories, st, model)))
+    if model is not None:
+        figures.append(
+            ("fig4_path_comparison.png", _figure_compare_path(histories, st, model, trajectory))
+        )
+    else:
+        log.info("fig4_path_comparison.png: skipped, the object path needs the model")
+    for name, fig in figures:
+        if fig is not None:
+            _save(fig, out / name, written)
+    return written
