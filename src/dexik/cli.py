@@ -106,7 +106,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
         failed |= history.failure is not None
     (out / "comparison.md").write_text(comparison_table(metrics))
     if not args.no_figures:
-        from dexik import plots
+        import dexik.plots as plots
 
         plots.plot_comparison(histories, out, model=exps[0].model, trajectory=exps[0].trajectory)
     print(f"comparison -> {out / 'comparison.md'}")
@@ -188,7 +188,7 @@ def cmd_inspect(args: argparse.Namespace) -> int:
 
 
 def cmd_plot(args: argparse.Namespace) -> int:
-    from dexik import plots
+    import dexik.plots as plots
     from dexik.config.build import load_experiment
     from dexik.experiment import read_timeseries
 
@@ -205,7 +205,7 @@ def cmd_plot(args: argparse.Namespace) -> int:
         exp.model,
         run,
         trajectory=exp.trajectory,
-        gain_laws=exp.gain_laws or None,
+        gain_laws=plots.gain_laws_from_tasks(exp.controller.tasks) or None,
         gif=not args.no_gif,
     )
     print(f"{len(files)} figures -> {run}")

@@ -219,14 +219,14 @@ def run_experiment(
         write_json(out / "metrics.json", metrics)
         if exp.figures if figures is None else figures:
             try:
-                from dexik import plots
+                import dexik.plots as plots
 
                 plots.plot_run(
                     history,
                     exp.model,
                     out,
                     trajectory=exp.trajectory,
-                    gain_laws=exp.gain_laws or None,
+                    gain_laws=plots.gain_laws_from_tasks(exp.controller.tasks) or None,
                     gif=exp.gif,
                 )
             except ImportError as exc:  # pragma: no cover - matplotlib is a dependency

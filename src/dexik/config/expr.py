@@ -44,7 +44,9 @@ def evaluate(text: str) -> float:
     def walk(node: ast.AST) -> float:
         if isinstance(node, ast.Expression):
             return walk(node.body)
-        if isinstance(node, ast.Constant) and type(node.value) in (int, float):
+        if isinstance(node, ast.Constant) and isinstance(node.value, (int, float)):
+            if isinstance(node.value, bool):
+                raise ExpressionError("booleans are not numbers")
             return float(node.value)
         if isinstance(node, ast.Name) and node.id in NAMES:
             return NAMES[node.id]
