@@ -188,6 +188,14 @@ def test_malformed_configs_are_rejected_with_file_line_and_key(
     assert len(err) == 1 and err[0].startswith(f"dexik: {bad}:")
 
 
+def test_signal_named_like_a_variable_is_rejected(tmp_path: Path) -> None:
+    text = (ROOT / "configs" / "bar_clik_primary.yaml").read_text()
+    bad = tmp_path / "sig.yaml"
+    bad.write_text(text.replace("  q3: {qA3: 1.0}", "  qA3: {qA3: 1.0}"))
+    with pytest.raises(ConfigError, match=r"signals\.qA3: signal name 'qA3' is taken"):
+        load_experiment(bad)
+
+
 def test_contact_that_does_not_close_is_rejected(tmp_path: Path) -> None:
     text = (ROOT / "configs" / "bar_clik_primary.yaml").read_text()
     bad = tmp_path / "open.yaml"

@@ -445,7 +445,14 @@ def build_experiment(
         node, lambda: Controller(model, levels, solver, level_names=names), key="levels"
     )
     signals = []
+    reserved = {"time", "status", "pose_error", *model.variable_names}
     for name, coef in data["signals"].items():
+        if name in reserved or name.startswith(("residual.", "gain.")):
+            raise node["signals"].error(
+                f"signal name {name!r} is taken by a column of the time series (a state variable, "
+                "time, status, pose_error, residual.*, gain.*); choose another name",
+                key=name,
+            )
         unknown = [v for v in coef if v not in model.variable_names]
         if unknown:
             raise node["signals"][name].error(
