@@ -163,7 +163,8 @@ def timeseries_table(history: TimeHistory) -> tuple[list[str], list[list[str]]]:
     sig = list(history.signals)
     res = list(history.residuals)
     gains = list(history.gains)
-    header = ["time", *history.variable_names, *sig, *res, *gains, "status"]
+    tasks = list(history.tasks)
+    header = ["time", *history.variable_names, *sig, *res, *gains, *tasks, "status"]
     rows = []
     for k in range(history.steps):
         row = [_fmt(history.time[k])]
@@ -173,6 +174,7 @@ def timeseries_table(history: TimeHistory) -> tuple[list[str], list[list[str]]]:
             _fmt(history.residuals[r][k]) if k < history.residuals[r].size else "nan" for r in res
         ]
         row += [_fmt(history.gains[g][k]) if k < history.gains[g].size else "nan" for g in gains]
+        row += [_fmt(history.tasks[g][k]) if k < history.tasks[g].size else "nan" for g in tasks]
         row.append(history.statuses[k] if k < len(history.statuses) else "")
         rows.append(row)
     return header, rows
@@ -253,6 +255,7 @@ def read_timeseries(path: str | Path, variable_names: Sequence[str]) -> TimeHist
     var_set = set(variable_names)
     residual_keys = [h for h in header if h.startswith("residual.") or h == "pose_error"]
     gain_keys = [h for h in header if h.startswith("gain.")]
+    task_keys = [h for h in header if h.startswith(("value.", "error."))]
     signal_keys = [
         h
         for h in header
@@ -260,6 +263,7 @@ def read_timeseries(path: str | Path, variable_names: Sequence[str]) -> TimeHist
         and h not in ("time", "status")
         and h not in residual_keys
         and h not in gain_keys
+        and h not in task_keys
     ]
     statuses = [r[status_col] for r in rows] if status_col is not None else ["ok"] * len(rows)
     zeros = np.zeros(len(rows))
@@ -270,6 +274,7 @@ def read_timeseries(path: str | Path, variable_names: Sequence[str]) -> TimeHist
         signals={k: data[:, col[k]] for k in signal_keys},
         residuals={k: data[:, col[k]] for k in residual_keys},
         gains={k: data[:, col[k]] for k in gain_keys},
+        tasks={k: data[:, col[k]] for k in task_keys},
         statuses=statuses,
         step_times=zeros,
         build_times=zeros,

@@ -125,6 +125,8 @@ class TimeHistory:
     failures: int = 0
     method: str = ""
     backend: str = ""
+    #: per task: ``value.<task>`` (its variable g, or the norm of g) and ``error.<task>`` (||e||)
+    tasks: dict[str, FloatArray] = field(default_factory=dict)
     extra: dict[str, object] = field(default_factory=dict)
 
     @property
@@ -166,6 +168,7 @@ def simulate(
     sig: dict[str, list[float]] = {s.name: [] for s in signals}
     res: dict[str, list[float]] = {}
     gains: dict[str, list[float]] = {}
+    task_log: dict[str, list[float]] = {}
     statuses: list[str] = []
     step_t: list[float] = []
     build_t: list[float] = []
@@ -194,7 +197,7 @@ def simulate(
             except DexikError as exc:  # pragma: no cover - reported below
                 failure = f"t = {t:.6g}: {exc}"
             if out_final is not None:
-                _record_step(out_final, res, gains, k)
+                _record_step(out_final, res, gains, task_log, k)
             statuses.append("final")
             step_t.append(0.0)
             build_t.append(0.0)
@@ -226,21 +229,21 @@ def simulate(
             step_t.append(time.perf_counter() - t0)
             build_t.append(0.0)
             solve_t.append(0.0)
-            _pad(res, gains, k + 1)
+            _pad(k + 1, res, gains, task_log)
             break
         step_t.append(time.perf_counter() - t0)
         build_t.append(out.result.build_time)
         solve_t.append(out.result.solve_time)
         statuses.append(out.result.status)
         method, backend = out.result.method, out.result.backend
-        _record_step(out, res, gains, k)
+        _record_step(out, res, gains, task_log, k)
         if on_record is not None:
             on_record(t, x, values)
         x = x_next
         if progress is not None:
             progress(k + 1, steps)
     n_rec = len(times)
-    _pad(res, gains, n_rec)
+    _pad(n_rec, res, gains, task_log)
     return TimeHistory(
         variable_names=list(model.variable_names),
         time=np.array(times),
@@ -248,6 +251,7 @@ def simulate(
         signals={k: np.array(v) for k, v in sig.items()},
         residuals={k: np.array(v[:n_rec]) for k, v in res.items()},
         gains={k: np.array(v[:n_rec]) for k, v in gains.items()},
+        tasks={k: np.array(v[:n_rec]) for k, v in task_log.items()},
         statuses=statuses,
         step_times=np.array(step_t),
         build_times=np.array(build_t),
@@ -260,7 +264,11 @@ def simulate(
 
 
 def _record_step(
-    out: StepOutput, res: dict[str, list[float]], gains: dict[str, list[float]], k: int
+    out: StepOutput,
+    res: dict[str, list[float]],
+    gains: dict[str, list[float]],
+    tasks: dict[str, list[float]],
+    k: int,
 ) -> None:
     for report in out.result.levels:
         res.setdefault(f"residual.{report.name}", [math.nan] * k).append(report.residual)
@@ -270,15 +278,21 @@ def _record_step(
             gains.setdefault(f"gain.{task.name}", [math.nan] * k).append(
                 task.gain if task.active else 0.0
             )
+            if "value" in task.info:
+                tasks.setdefault(f"value.{task.name}", [math.nan] * k).append(task.info["value"])
+            if task.kind == "equality" and task.error is not None:
+                tasks.setdefault(f"error.{task.name}", [math.nan] * k).append(
+                    float(np.linalg.norm(task.error))
+                )
             if "mean_error_norm" in task.info and pose is None:
                 pose = task.info["mean_error_norm"]
     if pose is not None:
         res.setdefault("pose_error", [math.nan] * k).append(pose)
-    _pad(res, gains, k + 1)
+    _pad(k + 1, res, gains, tasks)
 
 
-def _pad(res: dict[str, list[float]], gains: dict[str, list[float]], n: int) -> None:
-    for d in (res, gains):
+def _pad(n: int, *dicts: dict[str, list[float]]) -> None:
+    for d in dicts:
         for v in d.values():
             while len(v) < n:
                 v.append(math.nan)

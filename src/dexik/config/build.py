@@ -447,10 +447,10 @@ def build_experiment(
     signals = []
     reserved = {"time", "status", "pose_error", *model.variable_names}
     for name, coef in data["signals"].items():
-        if name in reserved or name.startswith(("residual.", "gain.")):
+        if name in reserved or name.startswith(("residual.", "gain.", "value.", "error.")):
             raise node["signals"].error(
                 f"signal name {name!r} is taken by a column of the time series (a state variable, "
-                "time, status, pose_error, residual.*, gain.*); choose another name",
+                "time, status, pose_error, residual.*, gain.*, value.*, error.*); choose another name",
                 key=name,
             )
         unknown = [v for v in coef if v not in model.variable_names]

@@ -147,7 +147,14 @@ class FunctionTask(Task):
                 else self.gamma * (self.upper - g) / dt
             )
             return TaskRows(
-                self.name, J, "inequality", lower=lo, upper=hi, weight=self.weight, error=g.copy()
+                self.name,
+                J,
+                "inequality",
+                lower=lo,
+                upper=hi,
+                weight=self.weight,
+                error=g.copy(),
+                info={"value": _scalar(g)},
             )
         e = self.reference - g
         v = self._gain_variable(g, e)
@@ -168,12 +175,16 @@ class FunctionTask(Task):
             gain=k,
             active=k > 0.0,
             error=e,
-            info={"value": v},
+            info={"value": _scalar(g), "gain_variable": v},
         )
 
     def signals(self, ctx: TaskContext) -> dict[str, float]:
         g, _ = self.function(ctx)
         return {f"{self.name}.value": float(g[0]) if g.size == 1 else float(np.linalg.norm(g))}
+
+
+def _scalar(g: FloatArray) -> float:
+    return float(g[0]) if g.size == 1 else float(np.linalg.norm(g))
 
 
 def selection_rows(
