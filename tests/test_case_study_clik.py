@@ -98,3 +98,20 @@ def test_transpose_scheme_tracks_with_a_lag_and_diverges_when_dt_k_is_too_large(
     assert np.nanmax(pe) < 0.05 and pe[100] < 1e-9  # at rest during the first pause
     unstable = _run(False, duration=3.0, inverse="transpose", gain=100.0)  # dt K sigma^2 ~ 9
     assert np.nanmax(unstable.residuals["pose_error"]) > 1.0
+
+
+def test_decentralized_per_finger_loops_equal_the_centralized_form() -> None:
+    """The four extended fingers of the case study share no variable: the paper's N decentralized
+    loops (eq. 10 per finger, block-diagonal projector) give the centralized stacked solution."""
+    model = bar_grasp()
+    x0 = bar_initial_state(model)
+    runs = []
+    for decentralized in (False, True):
+        controller = Controller(
+            model,
+            bar_clik_levels(secondary=True),
+            ClikSolver("pinv", "augmented", decentralized=decentralized),
+        )
+        runs.append(simulate(controller, x0, duration=3.0, dt=0.01, signals=bar_signals()))
+    assert model.fingers_decoupled()
+    np.testing.assert_allclose(runs[0].states, runs[1].states, atol=1e-9)
