@@ -336,7 +336,7 @@ def test_inactive_tasks_are_skipped_entirely() -> None:
     stack = three_levels(rng)
     (J1, v1), (J2, v2), (J3, v3) = stack
     ref = ClikSolver().solve(levels_of([(J1, v1), (J3, v3)]))
-    for flag in ({"active": False}, {"gain": 0.0}):
+    for flag in ({"active": False},):
         levels = [
             LevelRows((eq_task("main", J1, v1),)),
             LevelRows((eq_task("off", J2, v2, **flag),), name="gated"),
@@ -353,6 +353,24 @@ def test_inactive_tasks_are_skipped_entirely() -> None:
         LevelRows((eq_task("c", J3, v3),)),
     ]
     np.testing.assert_allclose(ClikSolver().solve(levels).velocity, ref.velocity, atol=1e-13)
+
+
+def test_active_task_at_zero_gain_holds_its_variable_against_lower_tasks() -> None:
+    """A thresholded task that is on but at zero gain asks J2 xdot = 0 and projects it out of
+    the lower levels (augmented projection)."""
+    rng = np.random.default_rng(13)
+    (J1, v1), (J2, _), (J3, v3) = three_levels(rng)
+    levels = [
+        LevelRows((eq_task("main", J1, v1),)),
+        LevelRows((eq_task("held", J2, np.zeros(J2.shape[0]), gain=0.0),)),
+        LevelRows((eq_task("c", J3, v3),)),
+    ]
+    res = ClikSolver().solve(levels)
+    # eq. (13): the held task adds no term, and the lower task moves nothing along J2
+    np.testing.assert_allclose(J2 @ (res.velocity - npinv(J1) @ v1), 0.0, atol=1e-10)
+    np.testing.assert_allclose(J1 @ res.velocity, v1, atol=1e-10)
+    strict = ClikSolver(priority="recursive").solve(levels)
+    np.testing.assert_allclose(J2 @ strict.velocity, 0.0, atol=1e-10)
 
 
 def test_adaptive_damping_in_solver() -> None:

@@ -47,8 +47,10 @@ joints need the centralized form) and the rows of a block must vanish outside it
 disjoint blocks the decentralized result equals the centralized one (for ``damping_mode="adaptive"``
 the damping is decided per block, from each block's smallest singular value).
 
-Tasks with ``active=False`` or ``gain == 0`` are skipped entirely: they contribute no term and
-their Jacobian takes no part in the projectors. Inequality tasks are rejected (use the HQP
+Tasks with ``active=False`` are skipped entirely: they contribute no term and their Jacobian
+takes no part in the projectors. (A gain-law task sets ``active = gain > 0``; a task with a
+threshold is active while its threshold is on, even at zero gain: it then holds its variable by
+projecting it out of the lower tasks.) Inequality tasks are rejected (use the HQP
 resolution).
 """
 
@@ -256,7 +258,7 @@ class ClikSolver:
                         "or turn it into a threshold-activated equality task"
                     )
                 task.check_finite()
-                if task.active and task.gain != 0.0:
+                if task.active:
                     active.append(task)
                 else:
                     inactive.append(task.name)
@@ -524,7 +526,7 @@ class ClikSolver:
                 if unmet.any():
                     relaxed = tuple(np.flatnonzero(unmet).tolist())
                     relaxed_any = True
-            names = tuple(t.name for t in level.tasks if t.active and t.gain != 0.0)
+            names = tuple(t.name for t in level.tasks if t.active)
             reports.append(
                 LevelReport(
                     name=name,

@@ -9,8 +9,9 @@ Most tasks of the case study are functions ``g(x)`` of the variables with a Jaco
 
 - ``track`` (CLIK secondary tasks, HQP equalities): ``J_g xdot = k(v) (g_ref - g)``, the gain ``k``
   a law of a task variable ``v`` (the value ``g``, ``|g|`` or the error norm ``||g_ref - g||``),
-  optionally gated by a threshold with hysteresis; the task is *active* when its gain is > 0
-  (an inactive task takes no part in the projectors, eq. 13);
+  optionally gated by a threshold with hysteresis; without a threshold the task is *active* when
+  its gain is > 0, with one while the threshold is on (then possibly at zero gain: the task holds
+  its variable against the lower tasks); an inactive task takes no part in the projectors (eq. 13);
 - ``bound`` (HQP hard inequalities): ``g_min <= g <= g_max`` written at velocity level as a
   damper, ``gamma (g_min - g)/dt <= J_g xdot <= gamma (g_max - g)/dt`` with ``0 < gamma <= 1``, so
   that an explicit Euler step of ``dt`` cannot cross the bound (``CASE_STUDY.md``).
@@ -165,6 +166,9 @@ class FunctionTask(Task):
             else:
                 on = self.threshold.next_active(self._threshold_state.active, v)
             k = k if on else 0.0
+            active = on
+        else:
+            active = k > 0.0
         return TaskRows(
             self.name,
             J,
@@ -173,7 +177,7 @@ class FunctionTask(Task):
             feedback=k * e,
             weight=self.weight,
             gain=k,
-            active=k > 0.0,
+            active=active,
             error=e,
             info={"value": _scalar(g), "gain_variable": v},
         )
