@@ -209,3 +209,30 @@ def test_schema_command_prints_json_schema(capsys: pytest.CaptureFixture[str]) -
     schema = json.loads(capsys.readouterr().out)
     assert schema["type"] == "object"
     assert {"system", "levels", "resolution", "simulation"} <= set(schema["properties"])
+
+
+def test_a_failure_mid_run_keeps_the_time_series_up_to_it(tmp_path: Path, monkeypatch) -> None:
+    """Nothing lost: an error (here an interrupt) at step k leaves k valid rows, a failure
+    record in metrics.json and a non-zero exit."""
+    from dexik import simulate as sim
+
+    calls = {"n": 0}
+    real_step = sim.Controller.step
+
+    def flaky(self, x, t, dt, *, commit=True):
+        calls["n"] += 1
+        if calls["n"] == 51:
+            raise KeyboardInterrupt
+        return real_step(self, x, t, dt, commit=commit)
+
+    monkeypatch.setattr(sim.Controller, "step", flaky)
+    out = tmp_path / "run"
+    cfg = str(ROOT / "configs" / "bar_clik_primary.yaml")
+    code = main(["run", cfg, "--out", str(out), "--no-figures", "--set", "simulation.dt=0.01"])
+    assert code == 130
+    lines = (out / "timeseries.csv").read_text().splitlines()
+    assert len(lines) == 1 + 51  # header, 50 completed steps and the interrupted one
+    assert lines[-1].endswith(",interrupted") and lines[-2].endswith(",ok")
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert "interrupted" in metrics["failure"] and metrics["failures"] == 1
+    assert not list(out.glob("*.partial"))

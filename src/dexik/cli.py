@@ -65,7 +65,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     print(_summary(exp.name, metrics, out))
     if history.failure is not None:
         print(f"dexik: run {exp.name!r} failed: {history.failure}", file=sys.stderr)
-        return 1
+        return 130 if history.statuses[-1:] == ["interrupted"] else 1
     return 0
 
 

@@ -33,7 +33,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from dexik.kinematics.grasp import GraspModel
-from dexik.simulate import Controller, Signal, TimeHistory, simulate
+from dexik.simulate import Controller, Recorder, Signal, TimeHistory, simulate
 from dexik.trajectory import Trajectory
 
 FloatArray = NDArray[np.float64]
@@ -148,38 +148,6 @@ def _fmt(v: float) -> str:
     return "nan" if not math.isfinite(v) else repr(float(v))
 
 
-def write_timeseries(history: TimeHistory, path: Path) -> None:
-    """Write a finished history as CSV (atomically)."""
-    header, rows = timeseries_table(history)
-    w = _CsvWriter(path, header)
-    try:
-        for row in rows:
-            w.write(row)
-    finally:
-        w.close()
-
-
-def timeseries_table(history: TimeHistory) -> tuple[list[str], list[list[str]]]:
-    sig = list(history.signals)
-    res = list(history.residuals)
-    gains = list(history.gains)
-    tasks = list(history.tasks)
-    header = ["time", *history.variable_names, *sig, *res, *gains, *tasks, "status"]
-    rows = []
-    for k in range(history.steps):
-        row = [_fmt(history.time[k])]
-        row += [_fmt(v) for v in history.states[k]]
-        row += [_fmt(history.signals[s][k]) for s in sig]
-        row += [
-            _fmt(history.residuals[r][k]) if k < history.residuals[r].size else "nan" for r in res
-        ]
-        row += [_fmt(history.gains[g][k]) if k < history.gains[g].size else "nan" for g in gains]
-        row += [_fmt(history.tasks[g][k]) if k < history.tasks[g].size else "nan" for g in tasks]
-        row.append(history.statuses[k] if k < len(history.statuses) else "")
-        rows.append(row)
-    return header, rows
-
-
 def write_json(path: Path, data: Any) -> None:
     tmp = path.with_name(path.name + ".partial")
     tmp.write_text(json.dumps(data, indent=2, sort_keys=True, allow_nan=False) + "\n")
@@ -201,23 +169,38 @@ def run_experiment(
             from dexik.config.yamlio import dump_yaml
 
             (out / "config.resolved.yaml").write_text(dump_yaml(exp.resolved))
+    writer: _CsvWriter | None = None
+
+    def on_row(rec: Recorder, k: int) -> None:
+        nonlocal writer
+        if out is None:
+            return
+        if writer is None:
+            writer = _CsvWriter(out / "timeseries.csv", rec.columns())
+        row = rec.row(k)
+        writer.write([v if isinstance(v, str) else _fmt(v) for v in row.values()])
+
     t0 = time.perf_counter()
-    history = simulate(
-        exp.controller,
-        exp.x0,
-        duration=exp.duration,
-        dt=exp.dt,
-        integrator=exp.integrator,
-        signals=exp.signals,
-        progress=progress,
-    )
+    try:
+        history = simulate(
+            exp.controller,
+            exp.x0,
+            duration=exp.duration,
+            dt=exp.dt,
+            integrator=exp.integrator,
+            signals=exp.signals,
+            progress=progress,
+            on_row=on_row,
+        )
+    finally:
+        if writer is not None:
+            writer.close()
     total = time.perf_counter() - t0
     metrics = compute_metrics(history, total_s=total, method=exp.method, backend=exp.backend)
     metrics["name"] = exp.name
     metrics["dt"] = exp.dt
     metrics["duration"] = exp.duration
     if out is not None:
-        write_timeseries(history, out / "timeseries.csv")
         write_json(out / "metrics.json", metrics)
         if exp.figures if figures is None else figures:
             try:

@@ -134,6 +134,81 @@ class TimeHistory:
         return int(self.time.size)
 
 
+class Recorder:
+    """The growing time history of one run; ``row(k)`` gives step k as ``{column: value}``."""
+
+    def __init__(self, model: GraspModel, signals: Sequence[Signal]) -> None:
+        self.variable_names = list(model.variable_names)
+        self.bound = [(s.name, *s.bind(model)) for s in signals]
+        self.times: list[float] = []
+        self.states: list[FloatArray] = []
+        self.sig: dict[str, list[float]] = {s.name: [] for s in signals}
+        self.res: dict[str, list[float]] = {}
+        self.gains: dict[str, list[float]] = {}
+        self.tasks: dict[str, list[float]] = {}
+        self.statuses: list[str] = []
+        self.step_t: list[float] = []
+        self.build_t: list[float] = []
+        self.solve_t: list[float] = []
+
+    def sample(self, t: float, x: FloatArray) -> None:
+        self.times.append(t)
+        self.states.append(x.copy())
+        for name, idx, coef in self.bound:
+            self.sig[name].append(float(coef @ x[idx]))
+
+    def step(self, status: str, out: StepOutput | None, wall: float) -> None:
+        k = len(self.statuses)
+        self.statuses.append(status)
+        self.step_t.append(wall)
+        self.build_t.append(0.0 if out is None else out.result.build_time)
+        self.solve_t.append(0.0 if out is None else out.result.solve_time)
+        if out is not None:
+            _record_step(out, self.res, self.gains, self.tasks, k)
+        _pad(k + 1, self.res, self.gains, self.tasks)
+
+    def columns(self) -> list[str]:
+        return [
+            "time",
+            *self.variable_names,
+            *self.sig,
+            *self.res,
+            *self.gains,
+            *self.tasks,
+            "status",
+        ]
+
+    def row(self, k: int) -> dict[str, float | str]:
+        out: dict[str, float | str] = {"time": self.times[k]}
+        out.update(zip(self.variable_names, self.states[k].tolist(), strict=True))
+        for d in (self.sig, self.res, self.gains, self.tasks):
+            for name, values in d.items():
+                out[name] = values[k] if k < len(values) else math.nan
+        out["status"] = self.statuses[k]
+        return out
+
+    def history(self, failure: str | None, method: str, backend: str) -> TimeHistory:
+        n = len(self.times)
+        _pad(n, self.res, self.gains, self.tasks)
+        return TimeHistory(
+            variable_names=self.variable_names,
+            time=np.array(self.times),
+            states=np.array(self.states).reshape(n, len(self.variable_names)),
+            signals={k: np.array(v) for k, v in self.sig.items()},
+            residuals={k: np.array(v[:n]) for k, v in self.res.items()},
+            gains={k: np.array(v[:n]) for k, v in self.gains.items()},
+            tasks={k: np.array(v[:n]) for k, v in self.tasks.items()},
+            statuses=list(self.statuses),
+            step_times=np.array(self.step_t),
+            build_times=np.array(self.build_t),
+            solve_times=np.array(self.solve_t),
+            failure=failure,
+            failures=sum(1 for s in self.statuses if s in ("failed", "interrupted")),
+            method=method,
+            backend=backend,
+        )
+
+
 def simulate(
     controller: Controller,
     x0: FloatArray,
@@ -143,14 +218,20 @@ def simulate(
     integrator: str = "euler",
     signals: Sequence[Signal] = (),
     progress: Callable[[int, int], None] | None = None,
-    on_record: Callable[[float, FloatArray, dict[str, float]], None] | None = None,
+    on_row: Callable[[Recorder, int], None] | None = None,
 ) -> TimeHistory:
     """Integrate the controller's velocities from ``x0`` over ``[0, duration]`` with step ``dt``.
 
     Recorded at every step k (time ``t_k = k dt``, k = 0..K, ``K = round(duration/dt)``): the
     state, the signals, ``pose_error`` (mean over fingers of the pose-error norms, if an object
-    pose task is present), the residual of every level (``residual.<level>``), the gain of every
-    task, the step status. The last sample (t = duration) holds the state only (no step after it).
+    pose task is present), the residual of every level (``residual.<level>``), the gain, value
+    and error of every task, the step status. The last sample (t = duration) is evaluated but not
+    integrated (status ``final``). ``on_row(recorder, k)`` is called as soon as row k is complete
+    (for incremental writing).
+
+    Nothing is lost on failure: an error in a step (any exception, a non-finite state) or an
+    interrupt (Ctrl-C) ends the run with status ``failed`` / ``interrupted`` on that row, the
+    reason in ``history.failure``, and every row before it kept.
     """
     if not (math.isfinite(dt) and dt > 0):
         raise ModelError(f"simulate: dt = {dt} must be finite and > 0")
@@ -161,106 +242,62 @@ def simulate(
     model = controller.model
     x = model.check_x(np.array(x0, dtype=float))
     steps = round(duration / dt)
-    bound = [(s.name, *s.bind(model)) for s in signals]
+    rec = Recorder(model, signals)
     controller.reset()
-    times: list[float] = []
-    states: list[FloatArray] = []
-    sig: dict[str, list[float]] = {s.name: [] for s in signals}
-    res: dict[str, list[float]] = {}
-    gains: dict[str, list[float]] = {}
-    task_log: dict[str, list[float]] = {}
-    statuses: list[str] = []
-    step_t: list[float] = []
-    build_t: list[float] = []
-    solve_t: list[float] = []
     failure: str | None = None
     method = backend = ""
-
-    def record_signals(xk: FloatArray) -> dict[str, float]:
-        values = {}
-        for name, idx, coef in bound:
-            v = float(coef @ xk[idx])
-            sig[name].append(v)
-            values[name] = v
-        return values
-
     for k in range(steps + 1):
         t = k * dt
-        times.append(t)
-        states.append(x.copy())
-        values = record_signals(x)
-        if k == steps:
-            # final sample: evaluate the pose error (no step)
-            out_final = None
-            try:
-                out_final = controller.step(x, t, dt, commit=False)
-            except DexikError as exc:  # pragma: no cover - reported below
-                failure = f"t = {t:.6g}: {exc}"
-            if out_final is not None:
-                _record_step(out_final, res, gains, task_log, k)
-            statuses.append("final")
-            step_t.append(0.0)
-            build_t.append(0.0)
-            solve_t.append(0.0)
-            if on_record is not None:
-                on_record(t, x, values)
-            break
+        rec.sample(t, x)
         t0 = time.perf_counter()
+        final = k == steps
         try:
-            out = controller.step(x, t, dt)
-            xdot = out.result.velocity
-            if integrator == "rk4":
-                k2 = controller.step(
-                    x + 0.5 * dt * xdot, t + 0.5 * dt, dt, commit=False
-                ).result.velocity
-                k3 = controller.step(
-                    x + 0.5 * dt * k2, t + 0.5 * dt, dt, commit=False
-                ).result.velocity
-                k4 = controller.step(x + dt * k3, t + dt, dt, commit=False).result.velocity
-                x_next = x + dt / 6.0 * (xdot + 2 * k2 + 2 * k3 + k4)
-            else:
-                x_next = x + dt * xdot
-            if not np.all(np.isfinite(x_next)):
-                raise NumericalError(f"the state became non-finite at t = {t + dt:.6g}")
-        except DexikError as exc:
+            out = controller.step(x, t, dt, commit=not final)
+            if not final:
+                x_next = _integrate(controller, out, x, t, dt, integrator)
+        except KeyboardInterrupt:
+            failure = f"t = {t:.6g}: interrupted"
+            rec.step("interrupted", None, time.perf_counter() - t0)
+            log.warning("simulation interrupted at step %d (t = %g)", k, t)
+        except Exception as exc:  # every failure is recorded, never lost
             failure = f"t = {t:.6g}: {type(exc).__name__}: {exc}"
-            log.error("simulation stopped at step %d: %s", k, failure)
-            statuses.append("failed")
-            step_t.append(time.perf_counter() - t0)
-            build_t.append(0.0)
-            solve_t.append(0.0)
-            _pad(k + 1, res, gains, task_log)
+            if not isinstance(exc, DexikError):
+                log.exception("unexpected error at step %d", k)
+            else:
+                log.error("simulation stopped at step %d: %s", k, failure)
+            rec.step("failed", None, time.perf_counter() - t0)
+        else:
+            rec.step(
+                "final" if final else out.result.status,
+                out,
+                0.0 if final else time.perf_counter() - t0,
+            )
+            if not final:
+                method, backend = out.result.method, out.result.backend
+        if on_row is not None:
+            on_row(rec, k)
+        if failure is not None or final:
             break
-        step_t.append(time.perf_counter() - t0)
-        build_t.append(out.result.build_time)
-        solve_t.append(out.result.solve_time)
-        statuses.append(out.result.status)
-        method, backend = out.result.method, out.result.backend
-        _record_step(out, res, gains, task_log, k)
-        if on_record is not None:
-            on_record(t, x, values)
         x = x_next
         if progress is not None:
             progress(k + 1, steps)
-    n_rec = len(times)
-    _pad(n_rec, res, gains, task_log)
-    return TimeHistory(
-        variable_names=list(model.variable_names),
-        time=np.array(times),
-        states=np.array(states).reshape(n_rec, model.n_variables),
-        signals={k: np.array(v) for k, v in sig.items()},
-        residuals={k: np.array(v[:n_rec]) for k, v in res.items()},
-        gains={k: np.array(v[:n_rec]) for k, v in gains.items()},
-        tasks={k: np.array(v[:n_rec]) for k, v in task_log.items()},
-        statuses=statuses,
-        step_times=np.array(step_t),
-        build_times=np.array(build_t),
-        solve_times=np.array(solve_t),
-        failure=failure,
-        failures=sum(1 for s in statuses if s == "failed"),
-        method=method,
-        backend=backend,
-    )
+    return rec.history(failure, method, backend)
+
+
+def _integrate(
+    controller: Controller, out: StepOutput, x: FloatArray, t: float, dt: float, integrator: str
+) -> FloatArray:
+    xdot = out.result.velocity
+    if integrator == "rk4":
+        k2 = controller.step(x + 0.5 * dt * xdot, t + 0.5 * dt, dt, commit=False).result.velocity
+        k3 = controller.step(x + 0.5 * dt * k2, t + 0.5 * dt, dt, commit=False).result.velocity
+        k4 = controller.step(x + dt * k3, t + dt, dt, commit=False).result.velocity
+        x_next = x + dt / 6.0 * (xdot + 2 * k2 + 2 * k3 + k4)
+    else:
+        x_next = x + dt * xdot
+    if not np.all(np.isfinite(x_next)):
+        raise NumericalError(f"the state became non-finite at t = {t + dt:.6g}")
+    return x_next
 
 
 def _record_step(
