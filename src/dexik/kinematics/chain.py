@@ -30,10 +30,15 @@ import numpy as np
 from numpy.typing import NDArray
 
 from dexik.exceptions import ModelError
+from dexik.kinematics.planar_fast import PlanarTree
 
 FloatArray = NDArray[np.float64]
+ComplexArray = NDArray[np.complex128]
 JointKind = Literal["revolute", "prismatic"]
 JOINT_KINDS = ("revolute", "prismatic")
+#: cross product a x b = a[A] b[B] - a[B] b[A], componentwise
+_CROSS_A = np.array([1, 2, 0], dtype=np.intp)
+_CROSS_B = np.array([2, 0, 1], dtype=np.intp)
 
 
 def translation(x: float, y: float = 0.0, z: float = 0.0) -> FloatArray:
@@ -117,13 +122,69 @@ class Frame:
         object.__setattr__(self, "offset", offset)
 
 
-@dataclass
 class HandKinematics:
-    """Forward kinematics of a hand at one joint vector: joint and frame transforms (base frame)."""
+    """Forward kinematics of a hand at one joint vector: joint and frame transforms (base frame).
 
-    q: FloatArray
-    joint_transforms: FloatArray  # (n, 4, 4), joint frames after their motion
-    frame_transforms: dict[str, FloatArray]
+    ``joint_transforms`` is ``(n, 4, 4)``: the joint frames after their motion;
+    ``frame_transforms`` maps every frame name to its 4x4 transform. A planar evaluation
+    (:class:`~dexik.kinematics.planar_fast.PlanarTree`) stores only the node rotations
+    ``e^{i phi}`` and the position increments ``d`` (``p = p_base + A d``) and builds the
+    positions and the transforms on first access, once; every evaluation has its own arrays.
+    """
+
+    __slots__ = ("_frame_transforms", "_joint_transforms", "_planar", "_positions", "q")
+
+    def __init__(
+        self,
+        q: FloatArray,
+        joint_transforms: FloatArray | None = None,
+        frame_transforms: dict[str, FloatArray] | None = None,
+        *,
+        planar: tuple[PlanarTree, ComplexArray, ComplexArray] | None = None,
+    ) -> None:
+        if planar is None and (joint_transforms is None or frame_transforms is None):
+            raise ModelError(
+                "hand kinematics need the joint and frame transforms (or planar node poses)"
+            )
+        self.q = q
+        self._joint_transforms = joint_transforms
+        self._frame_transforms = frame_transforms
+        self._planar = planar
+        self._positions: ComplexArray | None = None
+
+    @property
+    def planar_poses(self) -> tuple[ComplexArray, ComplexArray] | None:
+        """Planar evaluations: ``(e^{i phi}, x + i y)`` of every joint then every frame."""
+        if self._planar is None:
+            return None
+        tree, e, d = self._planar
+        if self._positions is None:
+            self._positions = tree.positions_from_increments(d)
+        return e, self._positions
+
+    def _build_planar(self) -> tuple[FloatArray, dict[str, FloatArray]]:
+        poses = self.planar_poses
+        if poses is None or self._planar is None:  # unreachable: see __init__
+            raise ModelError("hand kinematics without transforms or planar poses")
+        tree = self._planar[0]
+        T = tree.transforms(*poses)
+        n = tree.n_joints
+        self._joint_transforms = T[:n]
+        self._frame_transforms = {name: T[n + i] for i, name in enumerate(tree.frame_names)}
+        return self._joint_transforms, self._frame_transforms
+
+    @property
+    def joint_transforms(self) -> FloatArray:
+        T = self._joint_transforms
+        return self._build_planar()[0] if T is None else T
+
+    @property
+    def frame_transforms(self) -> dict[str, FloatArray]:
+        F = self._frame_transforms
+        return self._build_planar()[1] if F is None else F
+
+    def __repr__(self) -> str:
+        return f"HandKinematics(q={self.q!r})"
 
 
 class Hand:
@@ -179,6 +240,51 @@ class Hand:
         self._kinds_revolute = np.array([j.kind == "revolute" for j in self.joints], dtype=bool)
         self._axes = np.array([j.axis for j in self.joints]).reshape(-1, 3)
         self._origins = np.array([j.origin for j in self.joints]).reshape(-1, 4, 4)
+        self._planar_tree: PlanarTree | None = PlanarTree(self) if self.is_planar() else None
+        self._prepare_spatial()
+
+    def _prepare_spatial(self) -> None:
+        """Constants of the vectorized forward kinematics (any hand).
+
+        The local transform of joint k is ``L_k = origin_k M_k(q_k)``. With ``O`` the origin's
+        rotation, ``t`` its translation and ``K = S(axis)``, Rodrigues' formula
+        ``R(q) = I + sin q K + (1 - cos q) K^2`` gives the rotation of ``L_k``,
+        ``O + sin q (O K) + (1 - cos q) (O K^2)`` (revolute), or ``O`` with translation
+        ``t + q O axis`` (prismatic), for all joints at once; the tree is then composed
+        ``T_k = T_parent(k) L_k`` (parents come first) and the frames ``T_parent offset`` in one
+        batched product.
+        """
+        n = self.n_joints
+        O = self._origins[:, :3, :3]
+        a = self._axes
+        Kx = np.zeros((n, 3, 3))
+        Kx[:, 0, 1], Kx[:, 0, 2], Kx[:, 1, 2] = -a[:, 2], a[:, 1], -a[:, 0]
+        Kx[:, 1, 0], Kx[:, 2, 0], Kx[:, 2, 1] = a[:, 2], -a[:, 1], a[:, 0]
+        self._rev_f = self._kinds_revolute.astype(float)
+        self._pris_f = 1.0 - self._rev_f
+        self._O = O.copy()
+        self._OK = O @ Kx
+        self._OK2 = O @ Kx @ Kx
+        self._Ot = self._origins[:, :3, 3].copy()
+        self._Oa = (O @ a[:, :, None])[:, :, 0]
+        # parents indexed in an extended array whose last entry (index n) is the base
+        self._parent_ext = [n if p < 0 else int(p) for p in self.parent_index.tolist()]
+        self._frame_parent_ext = np.array(
+            [n if f.parent is None else self.joint_index[f.parent] for f in self.frames],
+            dtype=np.intp,
+        )
+        self._frame_offsets = np.array([f.offset for f in self.frames]).reshape(-1, 4, 4)
+        self._chain_arrays = {
+            name: np.array(chain, dtype=np.intp) for name, chain in self.frame_chain.items()
+        }
+        self._pair_cache: dict[
+            tuple[str, ...], tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.bool_]]
+        ] = {}
+
+    @property
+    def planar_tree(self) -> PlanarTree | None:
+        """The precomputed planar kinematics (:class:`PlanarTree`) of a planar hand, else None."""
+        return self._planar_tree
 
     # -- sizes and names -------------------------------------------------------------------
     @property
@@ -236,9 +342,40 @@ class Hand:
             T[:3, 3] = qk * axis
         return T
 
-    def forward(self, q: FloatArray) -> HandKinematics:
-        """Transforms of every joint frame (after its motion) and every named frame."""
+    def forward(self, q: FloatArray, *, fast: bool = True) -> HandKinematics:
+        """Transforms of every joint frame (after its motion) and every named frame.
+
+        ``fast=False`` runs the reference recursion ``T_k = T_parent origin_k M_k(q_k)`` joint by
+        joint; the default uses the planar fast path (:class:`PlanarTree`) for a planar hand, or
+        the vectorized composition of :meth:`_prepare_spatial`. They agree to rounding.
+        """
         q = self.check_q(q)
+        if not fast:
+            return self._forward_reference(q)
+        tree = self._planar_tree
+        if tree is not None:
+            e, d = tree.rotations_and_increments(q)
+            return HandKinematics(q, planar=(tree, e, d))
+        return self._forward_vectorized(q)
+
+    def _forward_vectorized(self, q: FloatArray) -> HandKinematics:
+        n = self.n_joints
+        s = np.sin(q) * self._rev_f
+        omc = (1.0 - np.cos(q)) * self._rev_f
+        L = np.zeros((n, 4, 4))
+        L[:, 3, 3] = 1.0
+        L[:, :3, :3] = self._O + s[:, None, None] * self._OK + omc[:, None, None] * self._OK2
+        L[:, :3, 3] = self._Ot + (q * self._pris_f)[:, None] * self._Oa
+        T = np.empty((n + 1, 4, 4))
+        T[n] = self.base
+        matmul = np.matmul
+        for k, parent in enumerate(self._parent_ext):
+            matmul(T[parent], L[k], out=T[k])
+        F = T[self._frame_parent_ext] @ self._frame_offsets
+        frames = {f.name: F[i] for i, f in enumerate(self.frames)}
+        return HandKinematics(q, T[:n], frames)
+
+    def _forward_reference(self, q: FloatArray) -> HandKinematics:
         n = self.n_joints
         Ts = np.empty((n, 4, 4))
         for k in range(n):
@@ -249,7 +386,7 @@ class Hand:
         for frame in self.frames:
             T_parent = self.base if frame.parent is None else Ts[self.joint_index[frame.parent]]
             frames[frame.name] = T_parent @ frame.offset
-        return HandKinematics(q=q, joint_transforms=Ts, frame_transforms=frames)
+        return HandKinematics(q, Ts, frames)
 
     def frame_transform(self, name: str, q: FloatArray) -> FloatArray:
         return self.forward(q).frame_transforms[self._frame(name).name]
@@ -262,9 +399,75 @@ class Hand:
                 f"hand {self.name!r}: unknown frame {name!r}; frames: {list(self.frame_by_name)}"
             ) from None
 
-    def frame_jacobian(self, name: str, kin: HandKinematics) -> FloatArray:
-        """The 6 x n Jacobian (eq. 1) of frame ``name``: rows [linear; angular], base frame."""
+    def frame_jacobian(self, name: str, kin: HandKinematics, *, fast: bool = True) -> FloatArray:
+        """The 6 x n Jacobian (eq. 1) of frame ``name``: rows [linear; angular], base frame.
+
+        ``fast=False`` loops over the joints; the default computes all columns at once
+        (planar: from the node poses of a planar evaluation). They agree to rounding.
+        """
         self._frame(name)
+        if not fast:
+            return self._frame_jacobian_reference(name, kin)
+        poses = kin.planar_poses
+        if poses is not None and self._planar_tree is not None:
+            return self._planar_tree.frame_jacobian(name, *poses)
+        chain = self._chain_arrays[name]
+        J = np.zeros((6, self.n_joints))
+        if chain.size == 0:
+            return J
+        Tk = kin.joint_transforms[chain]
+        z = (Tk[:, :3, :3] @ self._axes[chain][:, :, None])[:, :, 0]
+        d = kin.frame_transforms[name][:3, 3] - Tk[:, :3, 3]
+        cross = z[:, _CROSS_A] * d[:, _CROSS_B] - z[:, _CROSS_B] * d[:, _CROSS_A]
+        rev = self._kinds_revolute[chain]
+        J[:3, chain] = np.where(rev[:, None], cross, z).T
+        J[3:, chain] = (z * rev[:, None]).T
+        return J
+
+    def frame_jacobians(self, names: Sequence[str], kin: HandKinematics) -> FloatArray:
+        """``(len(names), 6, n)``: :meth:`frame_jacobian` of every frame in ``names``, at once.
+
+        All the (frame, joint) columns are computed in one vectorized pass (fresh array).
+        """
+        key = tuple(names)
+        pairs = self._pair_cache.get(key)
+        if pairs is None:
+            pairs = self._jacobian_pairs(key)
+        J = np.zeros((len(key), 6, self.n_joints))
+        poses = kin.planar_poses
+        if poses is not None and self._planar_tree is not None:
+            for i, name in enumerate(key):
+                J[i] = self._planar_tree.frame_jacobian(name, *poses)
+            return J
+        pair_frame, pair_joint, rev = pairs
+        if pair_joint.size == 0:
+            return J
+        T = kin.joint_transforms
+        p = np.array([kin.frame_transforms[name][:3, 3] for name in key]).reshape(-1, 3)
+        Tk = T[pair_joint]
+        z = (Tk[:, :3, :3] @ self._axes[pair_joint][:, :, None])[:, :, 0]
+        d = p[pair_frame] - Tk[:, :3, 3]
+        cross = z[:, _CROSS_A] * d[:, _CROSS_B] - z[:, _CROSS_B] * d[:, _CROSS_A]
+        J[pair_frame, :3, pair_joint] = np.where(rev[:, None], cross, z)
+        J[pair_frame, 3:, pair_joint] = z * rev[:, None]
+        return J
+
+    def _jacobian_pairs(
+        self, names: tuple[str, ...]
+    ) -> tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.bool_]]:
+        frames: list[int] = []
+        joints: list[int] = []
+        for i, name in enumerate(names):
+            self._frame(name)
+            for k in self.frame_chain[name]:
+                frames.append(i)
+                joints.append(k)
+        pj = np.array(joints, dtype=np.intp)
+        pairs = (np.array(frames, dtype=np.intp), pj, self._kinds_revolute[pj])
+        self._pair_cache[names] = pairs
+        return pairs
+
+    def _frame_jacobian_reference(self, name: str, kin: HandKinematics) -> FloatArray:
         p = kin.frame_transforms[name][:3, 3]
         J = np.zeros((6, self.n_joints))
         for k in self.frame_chain[name]:

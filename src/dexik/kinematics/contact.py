@@ -63,6 +63,21 @@ CONTACT_TYPES: dict[str, ContactType] = {
 }
 
 
+def _euler_xyz(theta: FloatArray) -> FloatArray:
+    """``Rx(t1) Ry(t2) Rz(t3)`` in closed form (the value of ``euler_xyz_to_matrix``)."""
+    t1, t2, t3 = theta.tolist()
+    c1, s1 = math.cos(t1), math.sin(t1)
+    c2, s2 = math.cos(t2), math.sin(t2)
+    c3, s3 = math.cos(t3), math.sin(t3)
+    return np.array(
+        [
+            [c2 * c3, -c2 * s3, s2],
+            [s1 * s2 * c3 + c1 * s3, c1 * c3 - s1 * s2 * s3, -s1 * c2],
+            [s1 * s3 - c1 * s2 * c3, c1 * s2 * s3 + s1 * c3, c1 * c2],
+        ]
+    )
+
+
 def contact_type(name: str) -> ContactType:
     try:
         return CONTACT_TYPES[name]
@@ -72,9 +87,17 @@ def contact_type(name: str) -> ContactType:
         ) from None
 
 
+#: the fields of a ContactState, in order
+CONTACT_STATE_FIELDS = ("R_f", "p_f", "theta", "xi", "R_o", "o_o", "r", "G_T", "J_eta", "J_finger")
+
+
 @dataclass
 class ContactState:
-    """Everything eq. (9) needs for one contact at one state (m = 3 planar, 6 spatial)."""
+    """Everything eq. (9) needs for one contact at one state (m = 3 planar, 6 spatial).
+
+    From :meth:`GraspModel.evaluate`'s fast paths the fields may be views of arrays stacked over
+    the contacts (see :class:`~dexik.kinematics.grasp.GraspState`): treat them as read-only.
+    """
 
     R_f: FloatArray
     p_f: FloatArray
@@ -174,8 +197,55 @@ class Contact:
         )
 
     # -- kinematics ----------------------------------------------------------------------------
-    def evaluate(self, T_f: FloatArray, J6: FloatArray, eta: FloatArray) -> ContactState:
-        """Contact state from the fingertip transform, its 6 x n Jacobian and the variables."""
+    def evaluate(
+        self, T_f: FloatArray, J6: FloatArray, eta: FloatArray, *, fast: bool = True
+    ) -> ContactState:
+        """Contact state from the fingertip transform, its 6 x n Jacobian and the variables.
+
+        ``fast=False`` runs the reference implementation; the default (spatial contacts) takes
+        the chart quantities from one :meth:`Surface.local_geometry` call and builds
+        ``R_c^f(theta)`` in closed form. Both agree to rounding. (Planar grasps normally go
+        through :mod:`~dexik.kinematics.planar_fast`; a planar contact evaluated here always
+        takes the reference route.)
+        """
+        if fast and not self.planar:
+            return self._evaluate_spatial(T_f, J6, eta)
+        return self._evaluate_reference(T_f, J6, eta)
+
+    def _evaluate_spatial(self, T_f: FloatArray, J6: FloatArray, eta: FloatArray) -> ContactState:
+        """Spatial eq. (9): ``R_o = R_f R_c^f(theta) R_c^o(xi)^T``, ``o_o = p_f - R_o c(xi)``,
+        ``J_xi = [R_o dc/dxi; R_o C]``, ``J_theta = [0; R_f T(theta)]``, ``G^T = [[I, -S(r)], [0, I]]``.
+        """
+        theta, xi = self.split(eta)
+        c, dc, R_co, C = self.surface.local_geometry(xi)
+        R_f = T_f[:3, :3]
+        p_f = T_f[:3, 3]
+        R_c = R_f @ _euler_xyz(theta)
+        R_o = R_c @ R_co.T
+        r = R_o @ c
+        rx, ry, rz = r.tolist()
+        G_T = np.eye(6)
+        G_T[0:3, 3:6] = [[0.0, rz, -ry], [-rz, 0.0, rx], [ry, -rx, 0.0]]  # -S(r)
+        J_eta = np.zeros((6, self.n_variables))
+        nt = self.n_theta  # the varying thetas are the first nt (all, or theta1..2 soft)
+        J_eta[3:, :nt] = (R_f @ euler_xyz_rate_matrix(theta))[:, :nt]
+        if self.n_xi:  # a point contact: both chart coordinates vary
+            J_eta[:3, nt:] = R_o @ -dc
+            J_eta[3:, nt:] = R_o @ -C
+        return ContactState(
+            R_f=R_f,
+            p_f=p_f,
+            theta=theta,
+            xi=xi,
+            R_o=R_o,
+            o_o=p_f - r,
+            r=r,
+            G_T=G_T,
+            J_eta=J_eta,
+            J_finger=J6,
+        )
+
+    def _evaluate_reference(self, T_f: FloatArray, J6: FloatArray, eta: FloatArray) -> ContactState:
         theta, xi = self.split(eta)
         surf = self.surface
         c = surf.point(xi)

@@ -13,6 +13,14 @@ Closure: the N object poses must coincide. ``closure_residuals`` returns the pos
 through each finger i > 1 minus the one through finger 1 (planar: wrapped angle; spatial: the
 axis-angle of ``R_o,i R_o,1^T``).
 
+Evaluation (:meth:`GraspModel.evaluate`) has a reference implementation (``fast=False``: 4x4
+products joint by joint, one Jacobian column at a time, contact by contact) and fast paths with
+the same values to rounding: planar grasps go through one vectorized pass
+(:mod:`~dexik.kinematics.planar_fast`), spatial ones through the vectorized hand kinematics and
+:meth:`~dexik.kinematics.surface.Surface.local_geometry`. A state's per-contact objects are built
+on first use; :meth:`GraspState.stacked_jacobian`, :meth:`GraspState.object_pose_vectors` and
+:meth:`GraspState.grasp_transposes` read the stacked arrays without building them.
+
 Classification (§II-C), at a state:
 
 - **redundant**: the null space of some ``J~_i`` (restricted to finger i's own columns) is non-trivial;
@@ -27,8 +35,9 @@ Classification (§II-C), at a state:
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from functools import partial
 
 import numpy as np
 from numpy.typing import NDArray
@@ -36,6 +45,7 @@ from numpy.typing import NDArray
 from dexik.exceptions import ModelError
 from dexik.kinematics.chain import Hand, HandKinematics
 from dexik.kinematics.contact import Contact, ContactState
+from dexik.kinematics.planar_fast import PlanarGraspArrays, PlanarGraspEvaluator
 from dexik.spatial import rotation_log, wrap_angle
 
 FloatArray = NDArray[np.float64]
@@ -57,25 +67,155 @@ def _rank(M: FloatArray, rtol: float = RANK_TOL) -> int:
     return M.shape[1] - _null_space(M, rtol).shape[1]
 
 
-@dataclass
 class GraspState:
-    """The grasp evaluated at one state ``x``."""
+    """The grasp evaluated at one state ``x``.
 
-    x: FloatArray
-    hand: HandKinematics
-    contacts: list[ContactState]
-    J_extended: list[FloatArray]  # J~_i, each (m x n) in the full width
-    m: int
+    Attributes: ``x``, ``hand`` (:class:`HandKinematics`), ``contacts`` (one
+    :class:`ContactState` per contact), ``J_extended`` (``J~_i``, each ``m x n`` in the full
+    width), ``m`` (3 planar, 6 spatial); from the fast paths also ``jacobian_block`` (the
+    ``J~_i`` stacked, ``(N, m, n)``) and, planar, ``planar_arrays`` (every contact quantity
+    stacked over the contacts, :class:`~dexik.kinematics.planar_fast.PlanarGraspArrays`).
+
+    ``contacts`` and ``J_extended`` may be given as None together with ``contacts_from``
+    (a function returning the contact states): they are then built on first access, once. The
+    stacked accessors :meth:`stacked_jacobian`, :meth:`object_pose_vectors` and
+    :meth:`grasp_transposes` read the stacked arrays directly when there are some, without
+    building per-contact views.
+
+    Every evaluation has its own arrays: a later :meth:`GraspModel.evaluate` never overwrites
+    them. Within one state the fast paths share memory: ``J_extended[i]`` is a view of
+    ``jacobian_block[i]``; planar, every ``ContactState`` field is a view of ``planar_arrays``
+    (``J_finger`` and ``J_eta`` of ``J_extended[i]``); spatial, ``J_finger`` is a view of one
+    block of frame Jacobians. Treat them as read-only; the stacked accessors return copies.
+    """
+
+    __slots__ = (
+        "_J_extended",
+        "_contacts",
+        "_contacts_from",
+        "hand",
+        "jacobian_block",
+        "m",
+        "planar_arrays",
+        "x",
+    )
+
+    def __init__(
+        self,
+        x: FloatArray,
+        hand: HandKinematics,
+        contacts: list[ContactState] | None,
+        J_extended: list[FloatArray] | None,
+        m: int,
+        jacobian_block: FloatArray | None = None,
+        planar_arrays: PlanarGraspArrays | None = None,
+        *,
+        contacts_from: Callable[[], list[ContactState]] | None = None,
+    ) -> None:
+        if contacts is None and contacts_from is None:
+            raise ModelError("a grasp state needs its contact states (or a way to build them)")
+        if J_extended is None and jacobian_block is None:
+            raise ModelError("a grasp state needs its extended Jacobians (or their stack)")
+        self.x = x
+        self.hand = hand
+        self._contacts = contacts
+        self._contacts_from = contacts_from
+        self._J_extended = J_extended
+        self.m = m
+        self.jacobian_block = jacobian_block
+        self.planar_arrays = planar_arrays
+
+    @property
+    def contacts(self) -> list[ContactState]:
+        states = self._contacts
+        if states is None:
+            build = self._contacts_from
+            if build is None:  # pragma: no cover - excluded by __init__
+                raise ModelError("a grasp state without contact states")
+            states = self._contacts = build()
+        return states
+
+    @contacts.setter
+    def contacts(self, value: list[ContactState]) -> None:
+        self._contacts = value
+
+    @property
+    def J_extended(self) -> list[FloatArray]:
+        J = self._J_extended
+        if J is None:
+            block = self.jacobian_block
+            if block is None:  # pragma: no cover - excluded by __init__
+                raise ModelError("a grasp state without extended Jacobians")
+            J = self._J_extended = list(block)
+        return J
+
+    @J_extended.setter
+    def J_extended(self, value: list[FloatArray]) -> None:
+        self._J_extended = value
+
+    @property
+    def n_contacts(self) -> int:
+        if self.jacobian_block is not None:
+            return int(self.jacobian_block.shape[0])
+        return len(self.J_extended)
+
+    def __repr__(self) -> str:
+        return f"GraspState(x={self.x!r}, m={self.m}, contacts={self.n_contacts})"
 
     def object_pose_vector(self, i: int) -> FloatArray:
         """Planar: (x, y, phi) through finger i. Spatial: (position(3), axis-angle of R(3))."""
+        a = self.planar_arrays
+        if a is not None:
+            return self.object_pose_vectors()[i]
         cs = self.contacts[i]
         if self.m == 3:
             return np.array([cs.o_o[0], cs.o_o[1], cs.object_angle])
         return np.concatenate([cs.o_o, rotation_log(cs.R_o)])
 
+    def object_pose_vectors(self) -> FloatArray:
+        """``(N, m)``: row i is :meth:`object_pose_vector` ``(i)`` (one pass when planar)."""
+        a = self.planar_arrays
+        if a is None:
+            return np.array([self.object_pose_vector(i) for i in range(self.n_contacts)])
+        out = np.empty((a.o_o.shape[0], 3))
+        out[:, :2] = a.o_o
+        out[:, 2] = np.arctan2(a.R_o[:, 1, 0], a.R_o[:, 0, 0])
+        return out
+
+    def grasp_transposes(self) -> FloatArray:
+        """``(N, m, m)``: the ``G_i^T`` of every contact stacked (a fresh array)."""
+        a = self.planar_arrays
+        if a is None:
+            return np.array([cs.G_T for cs in self.contacts])
+        return a.G_T.copy()
+
     def stacked_jacobian(self) -> FloatArray:
+        """``[J~_1; ...; J~_N]`` ``(N m x n)``, a fresh array."""
+        if self.jacobian_block is not None:
+            return self.jacobian_block.reshape(-1, self.jacobian_block.shape[2]).copy()
         return np.vstack(self.J_extended)
+
+
+def _planar_contact_states(
+    a: PlanarGraspArrays, slices: Sequence[slice], n_joints: int
+) -> list[ContactState]:
+    """The contact states of a planar evaluation: views of its stacked arrays."""
+    R_f, p_f, theta, xi, R_o, o_o, r, G_T = a[3:]
+    return [
+        ContactState(
+            R_f[i],
+            p_f[i],
+            theta[i],
+            xi[i],
+            R_o[i],
+            o_o[i],
+            r[i],
+            G_T[i],
+            Ji[:, sl],
+            Ji[:, :n_joints],
+        )
+        for i, (Ji, sl) in enumerate(zip(a.jacobians, slices, strict=True))
+    ]
 
 
 @dataclass
@@ -155,6 +295,13 @@ class GraspModel:
         self.variable_names = hand.joint_names + [
             name for c in self.contacts for name in c.variable_names()
         ]
+        self._frames = tuple(c.frame for c in self.contacts)
+        tree = hand.planar_tree
+        self._planar_evaluator: PlanarGraspEvaluator | None = (
+            PlanarGraspEvaluator(tree, self.contacts, self.contact_slices, self.n_variables)
+            if self.planar and tree is not None
+            else None
+        )
 
     # -- state ---------------------------------------------------------------------------------
     @property
@@ -194,14 +341,59 @@ class GraspModel:
             ) from None
 
     # -- kinematics ----------------------------------------------------------------------------
-    def evaluate(self, x: FloatArray) -> GraspState:
+    def evaluate(self, x: FloatArray, *, fast: bool = True) -> GraspState:
+        """The grasp at state ``x``: hand kinematics, every contact (eq. 9) and every ``J~_i``.
+
+        ``fast=False`` runs the reference implementation (joint-by-joint transforms, one
+        Jacobian column at a time, :meth:`Contact.evaluate` with ``fast=False``); the default
+        uses the planar fast path (:mod:`~dexik.kinematics.planar_fast`) for a planar grasp and
+        the vectorized hand kinematics otherwise. Both give the same values to rounding.
+        """
         x = self.check_x(x)
-        kin = self.hand.forward(x[: self.n_joints])
+        if not fast:
+            return self._evaluate_reference(x)
+        if self._planar_evaluator is not None:
+            return self._evaluate_planar(x)
+        return self._evaluate_spatial(x)
+
+    def _evaluate_planar(self, x: FloatArray) -> GraspState:
+        evaluator = self._planar_evaluator
+        if evaluator is None:  # pragma: no cover - guarded by evaluate()
+            raise ModelError(f"grasp {self.name!r} has no planar fast path")
+        a = evaluator.evaluate(x)
+        n = self.n_joints
+        kin = HandKinematics(x[:n], planar=(evaluator.tree, a.rotations, a.increments))
+        return GraspState(
+            x,
+            kin,
+            None,
+            None,
+            3,
+            a.jacobians,
+            a,
+            contacts_from=partial(_planar_contact_states, a, self.contact_slices, n),
+        )
+
+    def _evaluate_spatial(self, x: FloatArray) -> GraspState:
+        n = self.n_joints
+        kin = self.hand.forward(x[:n])
+        J = np.zeros((self.n_contacts, self.m, self.n_variables))
+        J6 = self.hand.frame_jacobians(self._frames, kin)
+        J[:, :, :n] = J6
+        states: list[ContactState] = []
+        for i, (c, sl) in enumerate(zip(self.contacts, self.contact_slices, strict=True)):
+            cs = c.evaluate(kin.frame_transforms[c.frame], J6[i], x[sl])
+            J[i, :, sl] = cs.J_eta
+            states.append(cs)
+        return GraspState(x, kin, states, None, self.m, J)
+
+    def _evaluate_reference(self, x: FloatArray) -> GraspState:
+        kin = self.hand.forward(x[: self.n_joints], fast=False)
         states: list[ContactState] = []
         J_ext: list[FloatArray] = []
         for c, sl in zip(self.contacts, self.contact_slices, strict=True):
-            J6 = self.hand.frame_jacobian(c.frame, kin)
-            cs = c.evaluate(kin.frame_transforms[c.frame], J6, x[sl])
+            J6 = self.hand.frame_jacobian(c.frame, kin, fast=False)
+            cs = c.evaluate(kin.frame_transforms[c.frame], J6, x[sl], fast=False)
             states.append(cs)
             J = np.zeros((self.m, self.n_variables))
             J[:, : self.n_joints] = cs.J_finger

@@ -99,20 +99,79 @@ class Surface(ABC):
     def _gauss_frame(self, dc: FloatArray, xi: FloatArray) -> FloatArray:
         tu, nu = _unit(dc[:, 0])
         tv, nv = _unit(dc[:, 1])
+        self._check_gauss(nu, nv, float(np.dot(tu, tv)) if min(nu, nv) > 0 else 0.0, xi)
+        return np.column_stack([tu, tv, np.cross(tu, tv)])
+
+    def _check_gauss(self, nu: float, nv: float, cos: float, xi: FloatArray) -> None:
+        """Raise unless both tangents are non-degenerate and orthogonal (``cos`` of their angle)."""
         if nu < DEGENERACY_TOL or nv < DEGENERACY_TOL:
             raise SurfaceError(
                 f"surface {self.name!r}: degenerate chart at xi = {xi.tolist()} (|c_u| = {nu:.3g}, "
                 f"|c_v| = {nv:.3g}); the Gauss frame needs non-zero tangents — move away from the "
                 "chart's singular points (e.g. a sphere's poles)"
             )
-        cos = float(np.dot(tu, tv))
         if abs(cos) > ORTHOGONALITY_TOL:
             raise SurfaceError(
                 f"surface {self.name!r}: chart not orthogonal at xi = {xi.tolist()} "
                 f"(cos(c_u, c_v) = {cos:.3g}, allowed |cos| <= {ORTHOGONALITY_TOL:g}); the Gauss "
                 "frame of eq. (4) needs an orthogonal chart: reparametrize the surface"
             )
-        return np.column_stack([tu, tv, np.cross(tu, tv)])
+
+    def local_geometry(
+        self, xi: FloatArray
+    ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+        """``(c, dc/dxi, R, C)`` at ``xi`` in one pass (fresh arrays).
+
+        The values of :meth:`point`, :meth:`tangents`, :meth:`frame` and :meth:`frame_rate`
+        (same checks, same errors), sharing the tangents and second derivatives between them.
+        Spatially, with ``t_j = c_j/|c_j|`` (j = u, v) and ``n = t_u x t_v``,
+
+            dt_j/dxi_k = (c_jk - t_j (t_j . c_jk)) / |c_j|,
+            dn/dxi_k   = dt_u/dxi_k x t_v + t_u x dt_v/dxi_k,
+            C[:, k]    = vee(dR/dxi_k R^T) = 1/2 sum_j R[:, j] x dR[:, j]/dxi_k       (eq. 4)
+
+        (the last identity: ``vee(a b^T) = (b x a)/2`` for the skew part). Planar: ``R`` is the
+        rotation by ``alpha(u)`` and ``C = (c' x c'')/|c'|^2``.
+        """
+        xi = self._check_xi(xi)
+        if self.planar:
+            return self.point(xi), self.tangents(xi), self.frame(xi), self.frame_rate(xi)
+        c = self.point(xi)
+        dc = np.asarray(self.tangents(xi), dtype=float)
+        (ux, vx), (uy, vy), (uz, vz) = dc.tolist()
+        nu = math.sqrt(ux * ux + uy * uy + uz * uz)
+        nv = math.sqrt(vx * vx + vy * vy + vz * vz)
+        if nu < DEGENERACY_TOL or nv < DEGENERACY_TOL:
+            self._check_gauss(nu, nv, 0.0, xi)
+        tux, tuy, tuz = ux / nu, uy / nu, uz / nu
+        tvx, tvy, tvz = vx / nv, vy / nv, vz / nv
+        self._check_gauss(nu, nv, tux * tvx + tuy * tvy + tuz * tvz, xi)
+        nx, ny, nz = tuy * tvz - tuz * tvy, tuz * tvx - tux * tvz, tux * tvy - tuy * tvx
+        R = np.array([[tux, tvx, nx], [tuy, tvy, ny], [tuz, tvz, nz]])
+        (d_x, d_y, d_z) = np.asarray(self.second_derivatives(xi), dtype=float).tolist()
+        cols = []
+        for k in range(2):
+            dux, duy, duz = d_x[0][k], d_y[0][k], d_z[0][k]  # d c_u / d xi_k
+            dvx, dvy, dvz = d_x[1][k], d_y[1][k], d_z[1][k]  # d c_v / d xi_k
+            pu = tux * dux + tuy * duy + tuz * duz
+            pv = tvx * dvx + tvy * dvy + tvz * dvz
+            ax, ay, az = (dux - tux * pu) / nu, (duy - tuy * pu) / nu, (duz - tuz * pu) / nu
+            bx, by, bz = (dvx - tvx * pv) / nv, (dvy - tvy * pv) / nv, (dvz - tvz * pv) / nv
+            # dn = dt_u x t_v + t_u x dt_v
+            mx = ay * tvz - az * tvy + tuy * bz - tuz * by
+            my = az * tvx - ax * tvz + tuz * bx - tux * bz
+            mz = ax * tvy - ay * tvx + tux * by - tuy * bx
+            # C[:, k] = (t_u x dt_u + t_v x dt_v + n x dn) / 2
+            cols.append(
+                (
+                    0.5 * ((tuy * az - tuz * ay) + (tvy * bz - tvz * by) + (ny * mz - nz * my)),
+                    0.5 * ((tuz * ax - tux * az) + (tvz * bx - tvx * bz) + (nz * mx - nx * mz)),
+                    0.5 * ((tux * ay - tuy * ax) + (tvx * by - tvy * bx) + (nx * my - ny * mx)),
+                )
+            )
+        (c0x, c0y, c0z), (c1x, c1y, c1z) = cols
+        C = np.array([[c0x, c1x], [c0y, c1y], [c0z, c1z]])
+        return c, dc.copy(), R, C
 
     def frame_angle(self, xi: FloatArray) -> float:
         """Planar only: the angle alpha(u) of the contact frame in the object frame."""
@@ -284,7 +343,8 @@ class Plane(Surface):
         self.b, nb = _unit(b)
         if na < DEGENERACY_TOL or nb < DEGENERACY_TOL:
             raise SurfaceError(f"surface {name!r}: u_axis and v_axis must be non-zero")
-        self._gauss_frame(np.column_stack([self.a, self.b]), np.zeros(2))  # orthogonality check
+        # orthogonality check; the frame is constant
+        self._frame = self._gauss_frame(np.column_stack([self.a, self.b]), np.zeros(2))
         self.lower = np.asarray(bounds[0], dtype=float)
         self.upper = np.asarray(bounds[1], dtype=float)
 
@@ -297,6 +357,13 @@ class Plane(Surface):
 
     def second_derivatives(self, xi: FloatArray) -> FloatArray:
         return np.zeros((3, 2, 2))
+
+    def local_geometry(
+        self, xi: FloatArray
+    ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+        """A plane's tangents and frame are constant and ``C = 0`` (no second derivatives)."""
+        dc = np.column_stack([self.a, self.b])
+        return self.point(xi), dc, self._frame.copy(), np.zeros((3, 2))
 
 
 class Sphere(Surface):
@@ -341,6 +408,31 @@ class Sphere(Surface):
         out[:, 0, 1] = out[:, 1, 0] = r * np.array([sv * su, -sv * cu, 0.0])
         out[:, 1, 1] = r * np.array([-cv * cu, -cv * su, -sv])
         return out
+
+    def local_geometry(
+        self, xi: FloatArray
+    ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+        """Closed form: ``t_u = sgn(cos v) [-sin u, cos u, 0]``, ``t_v = [-sin v cos u,
+        -sin v sin u, cos v]``, ``n = t_u x t_v`` and ``C = [[0, sin u], [0, -cos u], [1, 0]]``
+        (the frame turns about z with u and about ``-sgn(cos v) t_u`` with v)."""
+        u, v = self._check_xi(xi).tolist()
+        cu, su, cv, sv = math.cos(u), math.sin(u), math.cos(v), math.sin(v)
+        r = self.radius
+        nu = r * abs(cv)
+        if nu < DEGENERACY_TOL:
+            self._check_gauss(nu, r, 0.0, np.array([u, v]))
+        sg = 1.0 if cv > 0 else -1.0
+        c = self.center + r * np.array([cv * cu, cv * su, sv])
+        dc = np.array([[-r * cv * su, -r * sv * cu], [r * cv * cu, -r * sv * su], [0.0, r * cv]])
+        R = np.array(
+            [
+                [-sg * su, -sv * cu, sg * cv * cu],
+                [sg * cu, -sv * su, sg * cv * su],
+                [0.0, cv, sg * sv],
+            ]
+        )
+        C = np.array([[0.0, su], [0.0, -cu], [1.0, 0.0]])
+        return c, dc, R, C
 
 
 class Cylinder(Surface):
@@ -387,6 +479,28 @@ class Cylinder(Surface):
             [-self.radius * math.cos(u), -self.radius * math.sin(u), 0.0]
         )
         return out
+
+    def local_geometry(
+        self, xi: FloatArray
+    ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+        """Closed form: ``t_u = E [-sin u, cos u, 0]``, ``t_v = e3``, ``n = E [cos u, sin u, 0]``,
+        and ``C = [e3, 0]`` (the frame turns about the axis with u, not with v)."""
+        u, v = self._check_xi(xi).tolist()
+        cu, su = math.cos(u), math.sin(u)
+        r = self.radius
+        E = self.E
+        c = self.center + E @ np.array([r * cu, r * su, v])
+        tu = E @ np.array([-su, cu, 0.0])
+        dc = np.empty((3, 2))
+        dc[:, 0] = r * tu
+        dc[:, 1] = E[:, 2]
+        R = np.empty((3, 3))
+        R[:, 0] = tu
+        R[:, 1] = E[:, 2]
+        R[:, 2] = E @ np.array([cu, su, 0.0])
+        C = np.zeros((3, 2))
+        C[:, 0] = E[:, 2]
+        return c, dc, R, C
 
 
 class UserChart(Surface):
