@@ -20,7 +20,7 @@ import numpy as np
 
 from dexik.exceptions import TaskError
 from dexik.kinematics.grasp import GraspModel
-from dexik.spatial import pose_error_planar, pose_error_spatial
+from dexik.spatial import pose_error_spatial
 from dexik.tasks.rows import TaskRows
 from dexik.tasks.task import FloatArray, Task, TaskContext
 from dexik.trajectory import Trajectory
@@ -61,32 +61,28 @@ class ObjectPoseTask(Task):
         return self._errors(ctx, self.trajectory.sample(ctx.t)[0])
 
     def _errors(self, ctx: TaskContext, pose_d: object) -> FloatArray:
-        out = []
-        for cs in ctx.state.contacts:
-            if ctx.model.planar:
-                current = np.array([cs.o_o[0], cs.o_o[1], cs.object_angle])
-                out.append(pose_error_planar(np.asarray(pose_d), current))
-            else:
-                p_d, R_d = cast(tuple[FloatArray, FloatArray], pose_d)
-                out.append(pose_error_spatial(p_d, R_d, cs.o_o, cs.R_o))
-        return np.array(out)
+        if ctx.model.planar:
+            E = np.asarray(pose_d, dtype=float) - ctx.state.object_pose_vectors()
+            E[:, 2] = np.pi - np.remainder(np.pi - E[:, 2], 2.0 * np.pi)  # wrap to (-pi, pi]
+            return E
+        p_d, R_d = cast(tuple[FloatArray, FloatArray], pose_d)
+        return np.array([pose_error_spatial(p_d, R_d, cs.o_o, cs.R_o) for cs in ctx.state.contacts])
 
     def rows(self, ctx: TaskContext) -> TaskRows:
         if self._blocks is None:
             self.bind(ctx.model)
         pose_d, v_d = self.trajectory.sample(ctx.t)
         E = self._errors(ctx, pose_d)
-        ff, fb = [], []
-        for cs, e in zip(ctx.state.contacts, E, strict=True):
-            ff.append(cs.G_T @ v_d)
-            fb.append(cs.G_T @ (self.K * e))
-        norms = np.linalg.norm(E, axis=1)
+        GT = ctx.state.grasp_transposes()  # (N, m, m)
+        ff = GT @ np.asarray(v_d, dtype=float)
+        fb = np.einsum("nij,nj->ni", GT, self.K * E)
+        norms = np.sqrt(np.einsum("ij,ij->i", E, E))
         return TaskRows(
             self.name,
             ctx.state.stacked_jacobian(),
             "equality",
-            feedforward=np.concatenate(ff),
-            feedback=np.concatenate(fb),
+            feedforward=ff.reshape(-1),
+            feedback=fb.reshape(-1),
             error=E.reshape(-1),
             info={"mean_error_norm": float(np.mean(norms)), "max_error_norm": float(np.max(norms))},
             blocks=self._blocks,
