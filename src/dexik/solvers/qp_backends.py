@@ -1,0 +1,682 @@
+"""QP backends of the hierarchical QP: presets, adapters, answer checks and the active-set polish.
+
+Every QP that the cascade of :mod:`dexik.solvers.hqp` builds has the form
+
+.. math::
+
+    \\min_v \\tfrac12 v^T \\operatorname{diag}(h)\\, v + f^T v
+    \\quad\\text{s.t.}\\quad lo \\le A v \\le hi ,
+
+with a *diagonal* Hessian ``h >= 0`` (entries may be 0: flat null-space coordinates), entries of
+``lo``/``hi`` possibly infinite, and a point ``v_feasible`` known to satisfy the constraints
+(:class:`LevelQP`). This module solves such a QP with one backend and returns the primal point and,
+when the backend gives them, the signed multipliers ``lam`` of the rows (``lam_i > 0``: row ``i``
+at its upper bound, ``lam_i < 0``: at its lower bound, ``0``: inactive), i.e. the KKT conditions
+``diag(h) v + f + A^T lam = 0``.
+
+Backends
+--------
+``"default"``
+    DAQP through its native API (``daqp.solve``), no scipy.sparse, no qpsolvers layer.
+``"proxqp"``
+    ProxSuite's dense ProxQP through its native API (qpsolvers cannot set the infeasibility
+    thresholds that ProxQP needs on the cascade's degenerate QPs).
+any other name of ``qpsolvers.available_solvers``
+    Through ``qpsolvers.solve_problem``; two-sided rows are split into ``G v <= h`` rows, rows
+    with ``lo == hi`` become equalities, infinite sides are dropped.
+
+Each backend has a :class:`BackendPreset`: solver settings under which it reaches the optimum of
+the cascade's QPs (OSQP and ProxQP defaults are far too loose for a lexicographic cascade),
+``null_reg`` (a small curvature ``mu`` put on flat coordinates: needed by the solvers that want a
+positive definite Hessian, DAQP and quadprog, and used for ProxQP and Clarabel too because it
+made them fail less often on the cascade's degenerate QPs), ``band`` (how much the cascade widens
+a frozen inequality, tied to the backend's accuracy so that a loose solver does not make lower
+levels infeasible), ``tolerance`` (used to verify answers and to call a row relaxed), ``polish``
+and ``retries`` (option sets tried when the backend fails). Measured on 200 random cascades
+(``tests/test_hqp.py``): DAQP and quadprog reproduce the certified optimum to ~1e-11, PIQP,
+Clarabel and OSQP to ~1e-5, ProxQP and HiGHS to ~1e-4; OSQP, ProxQP, Clarabel and HiGHS fail
+(raise :class:`SolverError`) on 1-2 % of the stacks. Every adapter builds fresh arrays per call
+(OSQP keeps references to what it is given) and copies what it returns (ProxQP returns views).
+
+Polish (exactness with ``mu > 0``)
+-----------------------------------
+With ``mu > 0`` the backend solves a slightly biased problem. :func:`polish` removes the bias: it
+takes the active set the backend found (from its multipliers), solves the equality-constrained KKT
+system of the *unbiased* problem (``diag(h_true) v + f + A_a^T lam_a = 0``, ``A_a v = b_a``; flat
+coordinates eliminated by minimum-norm least squares) and accepts the result only if it is primal
+feasible and its multipliers have the right signs, i.e. only if it is a certified optimum.
+
+Never trusting a backend
+------------------------
+:func:`check_qp_input` rejects NaN/inf in the data (backends report false successes on them:
+DAQP returns NaN with success for NaN in ``H``, ProxQP and DAQP ignore a NaN bound).
+:func:`check_qp_answer` is the single failure-detection function used by the cascade (and by a
+future fallback chain): the answer must exist, be finite, satisfy every row within the preset's
+tolerance, and be at least as good as the known feasible point ``v_feasible``.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+import warnings
+from collections.abc import Mapping
+from dataclasses import dataclass, field, replace
+from importlib.util import find_spec
+from typing import Any
+
+import numpy as np
+import scipy.linalg
+import scipy.linalg.lapack
+from numpy.typing import NDArray
+
+from dexik.exceptions import BackendNotFoundError, NumericalError, SolverError
+
+logger = logging.getLogger(__name__)
+
+FloatArray = NDArray[np.float64]
+
+#: DAQP treats bounds of magnitude >= 1e30 as infinite.
+DAQP_INF = 1e30
+
+#: Backend names served by the native DAQP path (not through qpsolvers).
+NATIVE_DEFAULT = "default"
+
+
+@dataclass(frozen=True)
+class BackendPreset:
+    """Settings of one backend under which it delivers the cascade's optimum.
+
+    ``solver``: the qpsolvers name, or ``"daqp-native"``; ``options``: keyword settings passed to
+    the solver; ``null_reg``: curvature ``mu`` added to flat (zero-Hessian) coordinates, 0 for
+    solvers that accept a positive semidefinite Hessian; ``band``: relative widening of frozen
+    inequality bounds; ``tolerance``: relative tolerance of the answer checks and of the
+    relaxed-row report; ``polish``: remove the ``mu`` bias by the active-set polish;
+    ``install``: what to ``pip install``; ``retries``: option sets (merged over ``options``)
+    tried in turn when the backend reports a failure.
+    """
+
+    name: str
+    solver: str
+    options: Mapping[str, object] = field(default_factory=dict)
+    null_reg: float = 0.0
+    band: float = 1e-9
+    tolerance: float = 1e-7
+    polish: bool = False
+    install: str = ""
+    retries: tuple[Mapping[str, object], ...] = ()
+
+
+_DAQP_OPTIONS: dict[str, object] = {
+    "primal_tol": 1e-10,
+    "dual_tol": 1e-12,
+    "iter_limit": 2000,
+}
+
+#: Presets of the backends we know (whether installed or not). Measured on random cascades
+#: (see ``tests/test_hqp.py``): with these settings each backend matches a tight reference.
+PRESETS: dict[str, BackendPreset] = {
+    NATIVE_DEFAULT: BackendPreset(
+        NATIVE_DEFAULT,
+        "daqp-native",
+        _DAQP_OPTIONS,
+        null_reg=1e-6,
+        band=1e-11,
+        tolerance=1e-8,
+        polish=True,
+        install="daqp",
+    ),
+    "daqp": BackendPreset(
+        "daqp",
+        "daqp",
+        _DAQP_OPTIONS,
+        null_reg=1e-6,
+        band=1e-11,
+        tolerance=1e-8,
+        polish=True,
+        install="daqp",
+    ),
+    "quadprog": BackendPreset(
+        "quadprog",
+        "quadprog",
+        {},
+        null_reg=1e-8,
+        band=1e-11,
+        tolerance=1e-8,
+        polish=True,
+        install="quadprog",
+    ),
+    "osqp": BackendPreset(
+        "osqp",
+        "osqp",
+        {
+            "eps_abs": 1e-9,
+            "eps_rel": 1e-9,
+            # OSQP's own polishing changed nothing at eps 1e-9 on our cascades, and OSQP 1.1
+            # prints "Polishing not needed" to stdout whatever the verbosity: off
+            "polishing": False,
+            "max_iter": 20_000,
+            "eps_prim_inf": 1e-12,
+            "eps_dual_inf": 1e-12,
+        },
+        band=1e-7,
+        tolerance=1e-6,
+        install="osqp",
+        # OSQP 1.1's adaptive rho stalls on some degenerate cascade QPs (dual residual stuck);
+        # a fixed rho = 1 solves them, slowly
+        retries=({"adaptive_rho": False, "rho": 1.0, "max_iter": 50_000},),
+    ),
+    # native dense ProxQP: qpsolvers cannot set the infeasibility thresholds, and ProxQP's
+    # defaults report degenerate but feasible cascade QPs as primal infeasible
+    "proxqp": BackendPreset(
+        "proxqp",
+        "proxqp-native",
+        {
+            "eps_abs": 1e-9,
+            "eps_rel": 0.0,
+            "eps_primal_inf": 1e-15,
+            "eps_dual_inf": 1e-15,
+            "max_iter": 10_000,
+            "initial_guess": "NO_INITIAL_GUESS",
+        },
+        null_reg=1e-6,
+        band=1e-7,
+        tolerance=1e-6,
+        polish=True,
+        install="proxsuite",
+    ),
+    "clarabel": BackendPreset(
+        "clarabel",
+        "clarabel",
+        {
+            "tol_gap_abs": 1e-11,
+            "tol_gap_rel": 1e-11,
+            "tol_feas": 1e-11,
+            "tol_ktratio": 1e-9,
+            "max_iter": 500,
+        },
+        null_reg=1e-6,
+        band=1e-8,
+        tolerance=1e-7,
+        polish=True,
+        install="clarabel",
+    ),
+    "piqp": BackendPreset(
+        "piqp",
+        "piqp",
+        {"eps_abs": 1e-11, "eps_rel": 1e-11, "backend": "dense", "max_iter": 500},
+        band=1e-8,
+        tolerance=1e-7,
+        install="piqp",
+    ),
+    "highs": BackendPreset(
+        "highs",
+        "highs",
+        {
+            "primal_feasibility_tolerance": 1e-11,
+            "dual_feasibility_tolerance": 1e-11,
+            "optimality_tolerance": 1e-11,
+            "output_flag": False,
+        },
+        band=1e-8,
+        tolerance=1e-6,  # at 1e-7 its answers flag met rows of exact tasks as relaxed
+        install="highspy",
+    ),
+}
+
+#: Preset for an installed qpsolvers backend that has no entry in :data:`PRESETS`.
+_GENERIC = BackendPreset("generic", "", {}, null_reg=1e-8, band=1e-7, tolerance=1e-6, polish=True)
+
+
+def _qpsolvers_available() -> list[str]:
+    try:
+        import qpsolvers
+    except ImportError:  # pragma: no cover - qpsolvers is a dependency
+        return []
+    return sorted(qpsolvers.available_solvers)
+
+
+def available_backends() -> list[str]:
+    """Names accepted by :func:`resolve_backend` on this machine (``"default"`` first)."""
+    names: list[str] = []
+    if find_spec("daqp") is not None:
+        names += [NATIVE_DEFAULT, "daqp-hierarchical"]
+    names += _qpsolvers_available()
+    return names
+
+
+def resolve_backend(name: str, options: Mapping[str, object] | None = None) -> BackendPreset:
+    """The preset of backend ``name`` (with ``options`` overriding its solver settings).
+
+    Raise :class:`BackendNotFoundError` naming the installed backends, and how to install a
+    known but missing one.
+    """
+    installed = available_backends()
+    if name not in installed:
+        if name in PRESETS or name == "daqp-hierarchical":
+            pip = PRESETS[name].install if name in PRESETS else "daqp"
+            raise BackendNotFoundError(
+                f"QP backend {name!r} is not installed (found: {installed}); "
+                f"install it with `pip install {pip}`"
+            )
+        missing = sorted(set(PRESETS) - set(installed))
+        raise BackendNotFoundError(
+            f"unknown QP backend {name!r}; installed backends: {installed}"
+            + (f"; known to dexik but not installed: {missing}" if missing else "")
+            + " (any qpsolvers backend works once installed, e.g. `pip install osqp`)"
+        )
+    if name == "daqp-hierarchical":
+        preset = BackendPreset(name, "daqp-hierarchical", {}, tolerance=1e-6, install="daqp")
+    elif name in PRESETS:
+        preset = PRESETS[name]
+    else:  # an installed qpsolvers backend without a preset of ours
+        preset = replace(_GENERIC, name=name, solver=name, install=name)
+    if options:
+        preset = replace(preset, options={**preset.options, **options})
+    return preset
+
+
+@dataclass
+class LevelQP:
+    """``min 1/2 v^T diag(h) v + f^T v  s.t.  lo <= A v <= hi`` (see the module docstring).
+
+    ``h_true``: the Hessian diagonal of the problem one actually wants (``h`` may add ``mu`` on
+    flat coordinates); ``v_feasible``: a point satisfying the constraints; ``label``: names the
+    level in error messages.
+    """
+
+    h: FloatArray
+    f: FloatArray
+    A: FloatArray
+    lo: FloatArray
+    hi: FloatArray
+    v_feasible: FloatArray
+    label: str
+    h_true: FloatArray | None = None
+
+    @property
+    def n(self) -> int:
+        return int(self.f.shape[0])
+
+    def objective(self, v: FloatArray) -> float:
+        """Objective of the unbiased problem (``h_true``) at ``v``."""
+        h = self.h if self.h_true is None else self.h_true
+        return float(0.5 * np.dot(h * v, v) + np.dot(self.f, v))
+
+
+@dataclass
+class QPAnswer:
+    """What a backend returned: primal ``v``, signed row multipliers ``lam`` (or None)."""
+
+    v: FloatArray | None
+    lam: FloatArray | None
+    status: str
+    solve_time: float
+    polished: bool = False
+
+
+def check_qp_input(qp: LevelQP) -> None:
+    """Raise :class:`NumericalError` if the QP data hold NaN/inf (bounds may be +-inf)."""
+    if not (np.isfinite(qp.A).all() and np.isfinite(qp.f).all() and np.isfinite(qp.h).all()):
+        for label, arr in (("Hessian", qp.h), ("linear term", qp.f), ("constraint matrix", qp.A)):
+            if not np.isfinite(arr).all():
+                raise NumericalError(f"{qp.label}: QP {label} has NaN or inf entries")
+    if not (qp.lo <= qp.hi).all():  # also False for NaN
+        if np.isnan(qp.lo).any() or np.isnan(qp.hi).any():
+            raise NumericalError(f"{qp.label}: QP bounds have NaN entries")
+        raise NumericalError(f"{qp.label}: QP has lower bounds above upper bounds")
+
+
+def normalized_rows(qp: LevelQP) -> LevelQP:
+    """The same QP with every constraint row (and its bounds) scaled to unit norm.
+
+    Mathematically a no-op (multipliers scale by the row norms); numerically it keeps rows that
+    barely depend on the remaining freedom from dominating the backends' scaling, and makes the
+    answer checks' tolerances distances in ``v``. Rows of zero norm are dropped.
+    """
+    if qp.A.shape[0] == 0:
+        return qp
+    norms = np.sqrt(np.einsum("ij,ij->i", qp.A, qp.A))
+    A, lo, hi = qp.A, qp.lo, qp.hi
+    if not (norms > 0.0).all():
+        keep = norms > 0.0
+        A, lo, hi, norms = A[keep], lo[keep], hi[keep], norms[keep]
+    inv = 1.0 / norms
+    return LevelQP(
+        qp.h, qp.f, A * inv[:, None], lo * inv, hi * inv, qp.v_feasible, qp.label, qp.h_true
+    )
+
+
+def _row_slack_tol(qp: LevelQP, tol: float) -> FloatArray:
+    # an infinite side is never violated, so the smaller magnitude is the finite bound's scale
+    return tol * (1.0 + np.minimum(np.abs(qp.lo), np.abs(qp.hi)))
+
+
+def check_qp_answer(qp: LevelQP, v: FloatArray | None, *, tol: float) -> str | None:
+    """Return ``None`` if ``v`` is an acceptable answer of ``qp``, else the reason it is not.
+
+    This is the one failure-detection function of the cascade (and of a fallback chain). It
+    checks, whatever the backend said: ``v`` exists, has the right shape, is finite; every row
+    satisfies ``lo - tol_i <= A v <= hi + tol_i`` with ``tol_i = tol (1 + |bound_i|)``; and the
+    (unbiased) objective is not worse than at ``qp.v_feasible`` (a feasible point known to the
+    cascade) by more than ``tol (1 + |objective|)``.
+    """
+    if v is None:
+        return "no solution returned"
+    if v.shape != (qp.n,):
+        return f"solution has shape {v.shape}, expected ({qp.n},)"
+    if not np.isfinite(v).all():
+        return "solution has NaN or inf entries"
+    if qp.A.shape[0]:
+        Av = qp.A @ v
+        excess = np.maximum(qp.lo - Av, Av - qp.hi) - _row_slack_tol(qp, tol)
+        worst = float(excess.max())
+        if worst > 0.0:
+            return f"constraints violated by {worst:.3g} beyond tolerance"
+    ref = qp.objective(qp.v_feasible)
+    obj = qp.objective(v)
+    if obj > ref + tol * (1.0 + abs(ref)):
+        return f"objective {obj:.6g} worse than at a known feasible point ({ref:.6g})"
+    return None
+
+
+def polish(qp: LevelQP, answer: QPAnswer) -> FloatArray | None:
+    """Exact optimum of ``qp`` (with ``h_true``) on the active set of ``answer``, if certified.
+
+    Active rows ``a`` (``lam != 0``) are held at the bound their multiplier's sign names. With
+    ``P`` the coordinates of positive curvature and ``F`` the flat ones, the KKT conditions
+    ``h_P v_P + f_P + A_aP^T l = 0``, ``f_F + A_aF^T l = 0``, ``A_a v = b_a`` reduce to
+
+    .. math::
+
+        \\begin{bmatrix} A_{aP} H_P^{-1} A_{aP}^T & -A_{aF} \\\\ A_{aF}^T & 0 \\end{bmatrix}
+        \\begin{bmatrix} l \\\\ v_F \\end{bmatrix}
+        = \\begin{bmatrix} -b_a - A_{aP} H_P^{-1} f_P \\\\ -f_F \\end{bmatrix},
+        \\qquad v_P = -H_P^{-1}(f_P + A_{aP}^T l),
+
+    solved by minimum-norm least squares (degenerate active sets allowed). The result is
+    returned only if it solves that system and its multipliers have the right signs (the caller
+    then checks primal feasibility with :func:`check_qp_answer`); otherwise ``None``.
+    """
+    if answer.v is None or answer.lam is None:
+        return None
+    lam0 = answer.lam
+    h = qp.h if qp.h_true is None else qp.h_true
+    abs_lam = np.abs(lam0)
+    lam_scale = max(1.0, float(abs_lam.max())) if lam0.size else 1.0
+    # active: a multiplier clearly nonzero and the row at the bound it names (first-order
+    # backends leave small multipliers on inactive rows; active-set backends give exact zeros)
+    Av = qp.A @ answer.v
+    upper_all = lam0 > 0
+    bound = np.where(upper_all, qp.hi, qp.lo)
+    act = (abs_lam > 1e-9 * lam_scale) & (np.abs(Av - bound) <= 1e-6 * (1.0 + np.abs(Av)))
+    b_act = bound[act]
+    if not np.isfinite(b_act).all():
+        return None
+    upper = upper_all[act]
+    Aa = qp.A[act]
+    pos = h > 0.0
+    all_pos = bool(pos.all())
+    if all_pos:
+        hP, fP, AaP = h, qp.f, Aa
+        fF = np.zeros(0)
+        AaF = np.zeros((Aa.shape[0], 0))
+    else:
+        hP, fP, AaP = h[pos], qp.f[pos], Aa[:, pos]
+        fF, AaF = qp.f[~pos], Aa[:, ~pos]
+    na, nf = AaF.shape
+    AaP_over_h = AaP / hP
+    v = np.empty(qp.n)
+    if na + nf == 0:
+        lam_a = np.zeros(0)
+        v[:] = -fP / hP
+    else:
+        K = np.zeros((na + nf, na + nf))
+        K[:na, :na] = AaP_over_h @ AaP.T
+        if nf:
+            K[:na, na:] = -AaF
+            K[na:, :na] = AaF.T
+        rhs = np.empty(na + nf)
+        rhs[:na] = -b_act - AaP_over_h @ fP
+        rhs[na:] = -fF
+        sol = _min_norm_solve(K, rhs)
+        if sol is None or np.abs(K @ sol - rhs).max() > 1e-9 * (1.0 + np.abs(rhs).max()):
+            return None
+        lam_a = sol[:na]
+        vP = -(fP + AaP.T @ lam_a) / hP
+        if all_pos:
+            v[:] = vP
+        else:
+            v[pos] = vP
+            v[~pos] = sol[na:]
+    if na:
+        # multipliers must have the sign of the bound they hold (equality-like rows: any sign)
+        lam_tol = 1e-9 * max(1.0, float(np.abs(lam_a).max()))
+        wrong = np.where(upper, lam_a < -lam_tol, lam_a > lam_tol)
+        if wrong.any() and (wrong & (qp.hi[act] > qp.lo[act])).any():
+            return None
+    return v
+
+
+_GELSY_LWORK: dict[int, int] = {}
+
+
+def _min_norm_solve(K: FloatArray, rhs: FloatArray) -> FloatArray | None:
+    """Minimum-norm least-squares solution of the square system ``K x = rhs`` (or None).
+
+    LAPACK ``gelsy`` (complete orthogonal factorization, rank cutoff 1e-13) called directly:
+    the same answer as ``scipy.linalg.lstsq(..., lapack_driver="gelsy")`` at a quarter of the
+    call overhead on the small systems of the polish.
+    """
+    k = K.shape[0]
+    gelsy = scipy.linalg.lapack.dgelsy
+    lwork = _GELSY_LWORK.get(k)
+    if lwork is None:
+        work, info = scipy.linalg.lapack.dgelsy_lwork(k, k, 1, 1e-13)
+        lwork = max(int(work), 1) if info == 0 else 4 * k + 64
+        _GELSY_LWORK[k] = lwork
+    _, x, _, _, info = gelsy(K, rhs, np.zeros(k, dtype=np.int32), 1e-13, lwork)
+    if info != 0 or not np.isfinite(x).all():
+        return None
+    return np.asarray(x, dtype=float)
+
+
+# --------------------------------------------------------------------------------------------
+# adapters
+
+
+def _solve_daqp_native(qp: LevelQP, preset: BackendPreset) -> QPAnswer:
+    import daqp
+
+    m = qp.A.shape[0]
+    H = np.diag(qp.h)
+    A = np.ascontiguousarray(qp.A) if m else np.zeros((0, qp.n))
+    bu = np.minimum(qp.hi, DAQP_INF)
+    bl = np.maximum(qp.lo, -DAQP_INF)
+    sense = np.zeros(m, dtype=np.intc)
+    t0 = time.perf_counter()
+    try:
+        x, _fval, exitflag, info = daqp.solve(H, qp.f.copy(), A, bu, bl, sense, **preset.options)
+    except Exception as exc:  # a backend's own exception, wrapped
+        raise SolverError(f"backend {preset.name!r} raised at {qp.label}: {exc}") from exc
+    dt = time.perf_counter() - t0
+    if exitflag < 1:
+        return QPAnswer(None, None, f"daqp exit flag {exitflag}", dt)
+    lam = np.array(info["lam"], dtype=float, copy=True)
+    return QPAnswer(np.array(x, dtype=float, copy=True), lam, "optimal", dt)
+
+
+def _solve_proxqp_native(qp: LevelQP, preset: BackendPreset) -> QPAnswer:
+    from proxsuite import proxqp
+
+    m = qp.A.shape[0]
+    model = proxqp.dense.QP(qp.n, 0, m)
+    for key, value in preset.options.items():
+        if key == "initial_guess" and isinstance(value, str):
+            value = getattr(proxqp.InitialGuess, value)
+        setattr(model.settings, key, value)
+    model.settings.verbose = False
+    t0 = time.perf_counter()
+    try:
+        model.init(
+            np.diag(qp.h),
+            qp.f.copy(),
+            None,
+            None,
+            qp.A.copy() if m else None,
+            qp.lo.copy() if m else None,
+            qp.hi.copy() if m else None,
+        )
+        model.solve()
+    except Exception as exc:
+        raise SolverError(f"backend {preset.name!r} raised at {qp.label}: {exc}") from exc
+    dt = time.perf_counter() - t0
+    status = model.results.info.status
+    if status != proxqp.QPSolverOutput.PROXQP_SOLVED:
+        return QPAnswer(None, None, str(status), dt)
+    # results.x / results.z are views overwritten by the next solve: copy them
+    x = np.array(model.results.x, dtype=float, copy=True)
+    lam = np.array(model.results.z, dtype=float, copy=True) if m else np.zeros(0)
+    return QPAnswer(x, lam if np.all(np.isfinite(lam)) else None, "optimal", dt)
+
+
+def _solve_qpsolvers(qp: LevelQP, preset: BackendPreset) -> QPAnswer:
+    import qpsolvers
+
+    lo, hi, A = qp.lo, qp.hi, qp.A
+    eq = np.isfinite(lo) & np.isfinite(hi) & (lo == hi)
+    up = np.isfinite(hi) & ~eq
+    dn = np.isfinite(lo) & ~eq
+    G = np.concatenate([A[up], -A[dn]]) if (up.any() or dn.any()) else None
+    hvec = np.concatenate([hi[up], -lo[dn]]) if G is not None else None
+    Aeq = A[eq].copy() if eq.any() else None
+    beq = hi[eq].copy() if eq.any() else None
+    problem = qpsolvers.Problem(np.diag(qp.h), qp.f.copy(), G, hvec, Aeq, beq)
+    t0 = time.perf_counter()
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            options: dict[str, Any] = dict(preset.options)
+            sol = qpsolvers.solve_problem(problem, solver=preset.solver, **options)
+    except Exception as exc:  # qpsolvers' or the backend's own exception (e.g. OSQPException)
+        raise SolverError(f"backend {preset.name!r} raised at {qp.label}: {exc}") from exc
+    dt = time.perf_counter() - t0
+    if not sol.found or sol.x is None:
+        return QPAnswer(None, None, "not found", dt)
+    x = np.array(sol.x, dtype=float, copy=True)  # proxsuite returns views: copy
+    lam: FloatArray | None = None
+    z = None if sol.z is None else np.asarray(sol.z, dtype=float)
+    y = None if sol.y is None else np.asarray(sol.y, dtype=float)
+    n_up = int(up.sum())
+    n_g = n_up + int(dn.sum())
+    if (G is None or (z is not None and z.shape == (n_g,))) and (
+        Aeq is None or (y is not None and y.shape == (int(eq.sum()),))
+    ):
+        lam = np.zeros(A.shape[0])
+        if G is not None and z is not None:
+            lam[up] += z[:n_up]
+            lam[dn] -= z[n_up:]
+        if Aeq is not None and y is not None:
+            lam[eq] = y
+        if not np.all(np.isfinite(lam)):
+            lam = None
+    return QPAnswer(x, lam, "optimal", dt)
+
+
+def _solve_once(qp: LevelQP, preset: BackendPreset) -> QPAnswer:
+    if preset.solver == "daqp-native":
+        solve = _solve_daqp_native
+    elif preset.solver == "proxqp-native":
+        solve = _solve_proxqp_native
+    else:
+        solve = _solve_qpsolvers
+    answer = solve(qp, preset)
+    elapsed = answer.solve_time
+    for extra in preset.retries:
+        if answer.v is not None:
+            break
+        logger.debug(
+            "%s: %s failed (%s), retrying with %s", qp.label, preset.name, answer.status, extra
+        )
+        answer = solve(qp, replace(preset, options={**preset.options, **extra}, retries=()))
+        elapsed += answer.solve_time
+    answer.solve_time = elapsed
+    return answer
+
+
+def solve_level_qp(qp: LevelQP, preset: BackendPreset, *, prox_iterations: int = 3) -> QPAnswer:
+    """Solve ``qp`` with ``preset``'s backend, polish it if the preset says so, and verify it.
+
+    Rows are first scaled to unit norm (:func:`normalized_rows`). When ``qp.h`` adds a curvature
+    ``mu`` to flat coordinates (``h_true == 0``):
+
+    - the answer is exact already if ``mu v_F`` vanishes (then it meets the unbiased KKT
+      conditions); otherwise it is polished (if the preset says so);
+    - if the polish is not certified, up to ``prox_iterations`` proximal steps re-solve with
+      ``mu/2 ||v_F - v_F^prev||^2`` in place of ``mu/2 ||v_F||^2`` (the bias shrinks
+      geometrically) and polish again;
+    - if the backend fails (DAQP can report a false infeasibility on degenerate, badly scaled
+      problems), it is retried with ``mu`` 100 times larger, up to 1e-2 (the polish removes the
+      larger bias).
+
+    Raise :class:`NumericalError` on bad input and :class:`SolverError` (naming the backend and
+    ``qp.label``) when the backend fails or its answer does not pass :func:`check_qp_answer`.
+    """
+    check_qp_input(qp)
+    qp = normalized_rows(qp)
+    tol = preset.tolerance
+    flat = np.zeros(qp.n, dtype=bool) if qp.h_true is None else (qp.h_true == 0.0) & (qp.h > 0.0)
+    has_flat = bool(flat.any())
+    mus: list[float] = [0.0]
+    if has_flat:
+        mu0 = float(qp.h[flat].max())
+        mus = [mu0]
+        while mus[-1] * 100.0 <= 1e-2 * (1 + 1e-9):
+            mus.append(mus[-1] * 100.0)
+    solve_time = 0.0
+    reason = "not solved"
+    for mu in mus:
+        q = qp
+        if has_flat and mu != mus[0]:
+            h = qp.h.copy()
+            h[flat] = mu
+            q = LevelQP(h, qp.f, qp.A, qp.lo, qp.hi, qp.v_feasible, qp.label, qp.h_true)
+        answer = _solve_once(q, preset)
+        solve_time += answer.solve_time
+        if answer.v is None:
+            reason = f"no solution returned (status: {answer.status})"
+            logger.debug("%s: %s failed with mu=%g: %s", qp.label, preset.name, mu, answer.status)
+            continue
+        raw = answer.v
+        exact = not has_flat or float(np.abs(raw[flat]).max()) * mu <= 1e-15 * (
+            1.0 + float(np.abs(qp.f).max(initial=0.0))
+        )
+        verified = False
+        if preset.polish and not exact:
+            for it in range(prox_iterations + 1):
+                t0 = time.perf_counter()
+                polished = polish(q, answer)
+                solve_time += time.perf_counter() - t0
+                if polished is not None and check_qp_answer(qp, polished, tol=tol) is None:
+                    answer.v = polished
+                    answer.polished = True
+                    verified = True
+                    break
+                if not has_flat or it == prox_iterations:
+                    logger.debug("%s: polish not certified with %s", qp.label, preset.name)
+                    break
+                bias = np.where(flat, mu, 0.0)
+                prox = LevelQP(
+                    q.h, q.f - bias * answer.v, q.A, q.lo, q.hi, q.v_feasible, q.label, q.h_true
+                )
+                nxt = _solve_once(prox, preset)
+                solve_time += nxt.solve_time
+                if nxt.v is None:
+                    break
+                answer = nxt
+        failure = None if verified else check_qp_answer(qp, answer.v, tol=tol)
+        if failure is None:
+            answer.solve_time = solve_time
+            return answer
+        reason = f"{failure} (status: {answer.status})"
+    raise SolverError(f"backend {preset.name!r} failed at {qp.label}: {reason}")
