@@ -159,6 +159,11 @@ PRESETS: dict[str, BackendPreset] = {
             "eps_prim_inf": 1e-12,
             "eps_dual_inf": 1e-12,
         },
+        # like the other first-order and interior-point backends: curvature on flat directions
+        # and the exact active-set polish; without them OSQP stalls ("not found") within the
+        # first 100 steps of the case study's cascade, with them it runs all 4400
+        null_reg=1e-6,
+        polish=True,
         band=1e-7,
         tolerance=1e-6,
         install="osqp",
