@@ -79,7 +79,49 @@ def _transform(origin: dict[str, Any]) -> np.ndarray:
 
 
 # -- hand -----------------------------------------------------------------------------------------
+def _urdf_path(text: str, node: Node) -> Path:
+    """The ``urdf`` path, relative to the configuration file it is written in (else the cwd)."""
+    path = Path(text).expanduser()
+    if path.is_absolute():
+        return path
+    source = Path(node.file)
+    return (source.parent / path) if source.is_file() else path
+
+
+def build_urdf_hand(data: dict[str, Any], node: Node) -> Hand:
+    """``system.hand: {urdf: FILE, fingertips: [LINK | {name, link, offset}], root, mimic}``.
+
+    See :func:`dexik.kinematics.urdf.load_urdf`; a model error (missing file, unknown link,
+    unsupported joint) is located at ``urdf`` (or at ``fingertips`` when it names a fingertip).
+    """
+    from dexik.kinematics.urdf import load_urdf
+
+    fingertips: dict[str, dict[str, Any]] = {}
+    for entry, entry_node in zip(data["fingertips"], node["fingertips"], strict=True):
+        spec = {"link": entry, "offset": None} if isinstance(entry, str) else entry
+        name = str(spec.get("name") or spec["link"])
+        if name in fingertips:
+            raise entry_node.error(f"fingertip name {name!r} is used twice; give a unique 'name'")
+        fingertips[name] = {"link": spec["link"], "offset": spec["offset"]}
+    path = _urdf_path(data["urdf"], node["urdf"])
+
+    def load() -> Hand:
+        return load_urdf(
+            path, fingertips=fingertips, root=data["root"], mimic=data["mimic"], name=data["name"]
+        )
+
+    try:
+        return load()
+    except DexikError as exc:
+        key = "fingertips" if "fingertip" in str(exc) else "urdf"
+        if key == "urdf" and data["root"] is not None and "root link" in str(exc):
+            key = "root"
+        raise node.error(str(exc), key=key) from exc
+
+
 def build_hand(data: dict[str, Any], node: Node) -> Hand:
+    if data.get("urdf") is not None:
+        return build_urdf_hand(data, node)
     joints: list[Joint] = []
     frames: list[Frame] = []
     for k, (chain, chain_node) in enumerate(zip(data["chains"], node["chains"], strict=True)):

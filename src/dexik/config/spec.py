@@ -224,9 +224,60 @@ CONTACT = Mapping(
     }
 )
 
+URDF_FINGERTIP = OneOf(
+    Str(min_len=1, description="a link name: a frame of that name at the link's origin"),
+    Mapping(
+        {
+            "name": Str(min_len=1, nullable=True, default=None, description="defaults to link"),
+            "link": Str(min_len=1),
+            "offset": ORIGIN,
+        }
+    ),
+    description="a fingertip or contact frame on a URDF link",
+)
+
+
+def _hand_source_ok(hand: Any) -> Any:
+    """Exactly one source: ``chains`` or ``urdf`` (with its ``fingertips``)."""
+    if hand["chains"] is None and hand["urdf"] is None:
+        return Invalid("give the hand's 'chains' or a 'urdf' file")
+    if hand["chains"] is not None and hand["urdf"] is not None:
+        return Invalid("give either 'chains' or 'urdf', not both", at="urdf")
+    if hand["urdf"] is not None and hand["fingertips"] is None:
+        return Invalid("a 'urdf' hand needs 'fingertips' (link names or {link, offset})")
+    if hand["urdf"] is None:
+        for key in ("fingertips", "root"):
+            if hand[key] is not None:
+                return Invalid(f"'{key}' belongs to a 'urdf' hand", at=key)
+    return None
+
+
+HAND = Mapping(
+    {
+        "name": Str(default="hand"),
+        "chains": List(of=CHAIN, min_len=1, nullable=True, default=None),
+        "urdf": Str(
+            min_len=1,
+            nullable=True,
+            default=None,
+            description="URDF file (relative to this configuration file), instead of 'chains'",
+        ),
+        "fingertips": List(of=URDF_FINGERTIP, min_len=1, nullable=True, default=None),
+        "root": Str(
+            min_len=1, nullable=True, default=None, description="URDF link of the hand base"
+        ),
+        "mimic": Str(
+            choices=["error", "independent"],
+            default="error",
+            description="URDF mimic joints: refuse them, or load them as independent joints",
+        ),
+    },
+    check=_hand_source_ok,
+)
+
 SYSTEM = Mapping(
     {
-        "hand": Mapping({"name": Str(default="hand"), "chains": List(of=CHAIN, min_len=1)}),
+        "hand": HAND,
         "object": OBJECT,
         "contacts": List(of=CONTACT, min_len=1),
         "initial": Mapping({"q": Dict(of=NUM())}),

@@ -1,0 +1,285 @@
+"""Peer benchmark: Allegro hand, four fingertip position tasks + posture, dexik vs pink vs mink.
+
+Every solver runs the same closed loop from the same start ``q0`` for ``--steps`` steps of
+``dt``: four fingertip position tasks (targets: the tips at another configuration ``q_t``, so
+they are reachable), a posture task towards ``q0`` and the joint position limits as hard
+inequalities, then ``q <- q + dt * qdot``. Per step we time the whole step (kinematics,
+Jacobians, QP build and solve), end to end, with ``time.perf_counter``.
+
+- pink (Pinocchio): ``FrameTask`` (position cost 1, orientation cost 0), ``PostureTask``
+  (cost ``w``), ``ConfigurationLimit`` (pink's default), ``solve_ik(..., solver="daqp")``.
+- mink (MuJoCo): the same on an MJCF compiled by MuJoCo from the URDF (meshes stripped,
+  ``fusestatic="false"`` so the tip links survive), ``ConfigurationLimit``, ``solver="daqp"``.
+- dexik, weighted: level 0 the limits (position velocity damper with gain 0.5 as pink's
+  ``ConfigurationLimit``, intersected with the URDF velocity limits as pink's default
+  ``VelocityLimit``), level 1
+  fingertips and posture weighted ``w`` in one level.
+- dexik, hierarchy: level 0 limits, level 1 fingertips, level 2 posture (strict priorities),
+  ``HqpSolver("default")`` (DAQP native).
+
+The fingertip task is the velocity ``J_p qdot = (g / dt) e`` with ``e = p_target - p`` and
+``g`` = 1 (pink and mink's ``gain = 1``: their ``solve_ik`` minimizes ``||J dq + g e||`` with
+``dq = qdot dt``), so all four drive the same error dynamics. A pink/mink task cost ``c``
+multiplies the residual, i.e. weighs its square by ``c^2``, while dexik's ``TaskRows.weight``
+weighs the squared residual: the posture task has cost ``w`` in pink and mink and weight ``w^2``
+in dexik, which makes the weighted objectives the same (up to pink's and mink's own small
+damping). The strict hierarchy resolves the tips first and the posture only in their null
+space, so its tip error goes to zero where the weighted level trades a little of it for posture.
+The weighted fixed points still differ (dexik 2.7e-3 m, pink and mink 1.7e-3 m, the default
+run): pink's and mink's ``FrameTask`` error is the SE(3) logarithm of ``T_target^-1 T``, whose
+translation part is ``V(theta)^-1 (p - p_target)`` rotated into the frame, coupled with the
+orientation error even with orientation cost 0, not the Euclidean ``p_target - p`` (dexik's
+weighted level is exactly stationary for the Euclidean objective).
+
+Run: ``python benchmarks/bench_peers.py --steps 200 --out benchmarks/PEERS.md``
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import platform
+import re
+import statistics
+import time
+from collections.abc import Callable
+from importlib.metadata import distribution, version
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from dexik.kinematics.urdf import load_urdf
+from dexik.solvers.hqp import HqpSolver
+from dexik.tasks.rows import LevelRows, TaskRows
+
+TIPS = ["link_3.0_tip", "link_7.0_tip", "link_11.0_tip", "link_15.0_tip"]
+URDF = "allegro_hand_description/urdf/allegro_right_hand.urdf"
+LIMIT_GAIN = 0.5
+
+
+def allegro_urdf() -> Path:
+    root = distribution("example-robot-data").locate_file("cmeel.prefix/share/example-robot-data")
+    return Path(str(root)) / "robots" / URDF
+
+
+class Problem:
+    """Start, targets and limits shared by every solver (dexik's kinematics give the targets)."""
+
+    def __init__(self, dt: float, posture_weight: float) -> None:
+        self.path = allegro_urdf()
+        self.hand = load_urdf(self.path, fingertips=TIPS)
+        self.names = self.hand.joint_names
+        lo, hi = self.hand.lower_limits, self.hand.upper_limits
+        self.lo, self.hi = lo, hi
+        self.q0 = lo + 0.3 * (hi - lo)
+        q_t = lo + 0.6 * (hi - lo)
+        kin = self.hand.forward(q_t)
+        self.targets = {t: kin.frame_transforms[t][:3, 3].copy() for t in TIPS}
+        self.dt = dt
+        self.w = posture_weight
+
+    def tip_error(self, positions: dict[str, np.ndarray]) -> float:
+        """Root-sum-square of the four fingertip position errors (m)."""
+        return math.sqrt(sum(float(np.sum((self.targets[t] - positions[t]) ** 2)) for t in TIPS))
+
+    def error_of(self, q_by_name: dict[str, float]) -> float:
+        q = np.array([q_by_name[n] for n in self.names])
+        kin = self.hand.forward(q)
+        return self.tip_error({t: kin.frame_transforms[t][:3, 3] for t in TIPS})
+
+
+# -- dexik --------------------------------------------------------------------------------------
+def dexik_runner(pb: Problem, *, hierarchy: bool) -> Callable[[], dict[str, float]]:
+    hand, dt, n = pb.hand, pb.dt, pb.hand.n_joints
+    solver = HqpSolver("default")
+    q = pb.q0.copy()
+    eye = np.eye(n)
+    vmax = np.array([j.velocity_limit for j in hand.joints])
+    target = np.concatenate([pb.targets[t] for t in TIPS])
+
+    def step() -> dict[str, float]:
+        nonlocal q
+        kin = hand.forward(q)
+        J = hand.frame_jacobians(TIPS, kin)[:, :3, :].reshape(-1, n)
+        p = np.concatenate([kin.frame_transforms[t][:3, 3] for t in TIPS])
+        tips = TaskRows("tips", J, feedback=(target - p) / dt)
+        posture = TaskRows("posture", eye, feedback=(pb.q0 - q) / dt, weight=pb.w**2)
+        limits = TaskRows(
+            "limits",
+            eye,
+            kind="inequality",
+            lower=np.maximum(LIMIT_GAIN * (pb.lo - q) / dt, -vmax),
+            upper=np.minimum(LIMIT_GAIN * (pb.hi - q) / dt, vmax),
+        )
+        levels = [LevelRows((limits,), "limits")]
+        if hierarchy:
+            levels += [LevelRows((tips,), "tips"), LevelRows((posture,), "posture")]
+        else:
+            levels += [LevelRows((tips, posture), "weighted")]
+        qdot = solver.solve(levels).velocity
+        q = q + dt * qdot
+        return dict(zip(pb.names, q.tolist(), strict=True))
+
+    return step
+
+
+# -- pink ---------------------------------------------------------------------------------------
+def pink_runner(pb: Problem) -> Callable[[], dict[str, float]]:
+    import pink
+    import pinocchio as pin
+    from pink.tasks import FrameTask, PostureTask
+
+    model = pin.buildModelFromUrdf(str(pb.path))
+    data = model.createData()
+    idx = [model.joints[model.getJointId(n)].idx_q for n in pb.names]
+    q = np.zeros(model.nq)
+    q[idx] = pb.q0
+    config = pink.Configuration(model, data, q)
+    tasks: list[Any] = []
+    for t in TIPS:
+        task = FrameTask(t, position_cost=1.0, orientation_cost=0.0, gain=1.0)
+        task.set_target(pin.SE3(np.eye(3), pb.targets[t]))
+        tasks.append(task)
+    posture = PostureTask(cost=pb.w)
+    posture.set_target(q.copy())
+    tasks.append(posture)
+
+    def step() -> dict[str, float]:
+        v = pink.solve_ik(config, tasks, pb.dt, solver="daqp")
+        config.integrate_inplace(v, pb.dt)
+        return {n: float(config.q[i]) for n, i in zip(pb.names, idx, strict=True)}
+
+    return step
+
+
+# -- mink ---------------------------------------------------------------------------------------
+def allegro_mjcf_model(path: Path) -> object:
+    """MuJoCo model compiled from the URDF: meshes stripped, fixed tip links kept as bodies."""
+    import mujoco
+
+    text = path.read_text()
+    text = re.sub(r"<visual>.*?</visual>|<collision>.*?</collision>", "", text, flags=re.S)
+    text = text.replace(
+        "</robot>",
+        '<mujoco><compiler discardvisual="true" fusestatic="false" balanceinertia="true"/>'
+        "</mujoco></robot>",
+    )
+    return mujoco.MjModel.from_xml_string(text)
+
+
+def mink_runner(pb: Problem) -> Callable[[], dict[str, float]]:
+    import mink
+
+    model = allegro_mjcf_model(pb.path)
+    adr = [int(model.joint(n).qposadr[0]) for n in pb.names]  # type: ignore[attr-defined]
+    q = np.zeros(model.nq)  # type: ignore[attr-defined]
+    q[adr] = pb.q0
+    config = mink.Configuration(model, q)
+    tasks: list[Any] = []
+    for t in TIPS:
+        task = mink.FrameTask(
+            t, "body", position_cost=1.0, orientation_cost=0.0, gain=1.0, lm_damping=0.0
+        )
+        task.set_target(mink.SE3.from_translation(pb.targets[t]))
+        tasks.append(task)
+    posture = mink.PostureTask(model, cost=pb.w)
+    posture.set_target(q.copy())
+    tasks.append(posture)
+    limits = [mink.ConfigurationLimit(model)]
+
+    def step() -> dict[str, float]:
+        v = mink.solve_ik(config, tasks, pb.dt, solver="daqp", limits=limits)
+        config.integrate_inplace(v, pb.dt)
+        return {n: float(config.q[a]) for n, a in zip(pb.names, adr, strict=True)}
+
+    return step
+
+
+def run(pb: Problem, make: Callable[[], Callable[[], dict[str, float]]], steps: int) -> dict:
+    step = make()
+    times: list[float] = []
+    errors: list[float] = []
+    for _ in range(steps):
+        t0 = time.perf_counter()
+        q = step()
+        times.append(time.perf_counter() - t0)
+        errors.append(pb.error_of(q))
+    return {
+        "median_us": 1e6 * statistics.median(times),
+        "err_10": errors[min(9, steps - 1)],
+        "err_final": errors[-1],
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--steps", type=int, default=200)
+    parser.add_argument("--dt", type=float, default=0.01)
+    parser.add_argument("--posture-weight", type=float, default=1e-2)
+    parser.add_argument("--out", type=Path, default=None, help="write a Markdown report here")
+    args = parser.parse_args(argv)
+    pb = Problem(args.dt, args.posture_weight)
+    runs: dict[str, Callable[[], Callable[[], dict[str, float]]]] = {
+        "dexik, one weighted level (+ hard limits)": lambda: dexik_runner(pb, hierarchy=False),
+        "dexik, strict hierarchy tips > posture (+ hard limits)": lambda: dexik_runner(
+            pb, hierarchy=True
+        ),
+        "pink (daqp)": lambda: pink_runner(pb),
+        "mink (daqp)": lambda: mink_runner(pb),
+    }
+    results: dict[str, dict | str] = {}
+    for label, make in runs.items():
+        try:
+            results[label] = run(pb, make, args.steps)
+        except ImportError as exc:
+            results[label] = f"skipped: {exc}"
+    versions = []
+    for pkg in ("dexik", "pin", "pin-pink", "mink", "mujoco", "daqp", "numpy"):
+        try:
+            versions.append(f"{pkg} {version(pkg)}")
+        except Exception:
+            versions.append(f"{pkg} (absent)")
+    lines = [
+        "| solver | median time / step (µs) | tip error after 10 steps (m) | "
+        f"tip error after {args.steps} steps (m) |",
+        "| --- | ---: | ---: | ---: |",
+    ]
+    for label, r in results.items():
+        if isinstance(r, str):
+            lines.append(f"| {label} | {r} | | |")
+        else:
+            lines.append(
+                f"| {label} | {r['median_us']:.0f} | {r['err_10']:.3e} | {r['err_final']:.3e} |"
+            )
+    table = "\n".join(lines)
+    report = "\n".join(
+        [
+            "# Peer benchmark: Allegro hand, four fingertips + posture",
+            "",
+            "Generated by `python benchmarks/bench_peers.py "
+            f"--steps {args.steps} --dt {args.dt} --posture-weight {args.posture_weight}"
+            + (f" --out {args.out}`" if args.out else "`"),
+            "(needs `pip install -e '.[peers]'`). See the script's docstring for the setup:",
+            f"{args.steps} closed-loop steps of dt = {args.dt} s from q0 = lo + 0.3 (hi - lo)",
+            "towards the fingertips at lo + 0.6 (hi - lo); posture weight/cost "
+            f"{args.posture_weight}; joint limits hard everywhere. Time is the whole step",
+            "(kinematics, Jacobians, QP), median over the steps; error is the root-sum-square of",
+            "the four fingertip position errors, evaluated with dexik's kinematics for all solvers.",
+            "",
+            table,
+            "",
+            f"Machine: {platform.processor() or platform.machine()}, Python "
+            f"{platform.python_version()}, shared 2-core machine (timings are indicative).",
+            "Versions: " + ", ".join(versions) + ".",
+            "",
+        ]
+    )
+    if args.out is not None:
+        args.out.write_text(report)
+    print(report)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
