@@ -21,11 +21,32 @@ projected Jacobian ``J N`` whose own largest singular value may be pure round-of
 
 These functions are the building blocks of :mod:`dexik.solvers.nullspace`; the ``*_from_svd``
 helpers let a caller that needs several of these quantities factor ``J`` once.
+
+Fast kernels (no SVD) for the control loop, each returning ``None`` when it cannot *guarantee*
+the SVD's answer (the caller then uses the SVD):
+
+- :func:`gram_row_inverse`: for a well-conditioned ``J`` of full row rank,
+  ``J^+ = J^T (J J^T)^-1``, returned as ``Y = (J J^T)^-1 J`` (so ``J^+ = Y^T``,
+  ``J^+ J = J^T Y``), by a closed form for one or two rows and an LU solve beyond. Accepted only if
+  ``||J||_F² ||J^+||_F² <= GRAM_COND2_MAX``; since ``cond_2(J)² <= ||J||_F² ||J^+||_F²`` this
+  keeps the error of the normal equations (``~ eps cond_2(J)²``) near 1e-12, and with the
+  SVD's ``rcond`` below ``1e-3`` no singular value is near its cutoff, so the SVD would keep the
+  full rank too;
+- :func:`block_gram_row_inverse`: the same for a matrix that is block diagonal after permuting
+  rows and columns (disjoint blocks, exact zeros outside them): ``J^+`` is then the block
+  diagonal of the blocks' pseudo-inverses, from one batched LU solve of the small ``J_b J_b^T``;
+- :func:`gram_project_out`: ``N - (A N)^+ (A N)`` (the update of eq. 13's projector by one more
+  task ``A``), for rank-one rows ``b = a N`` simply ``N - b^T b / ||b||²``; accepted only if the
+  smallest singular value of ``A N`` is surely above ``2 rcond ||A||_F`` (the SVD would keep
+  every row);
+- :func:`augmented_coefficients`: the whole tail of eq. (13) below a main task, by Gram–Schmidt on
+  small Gram matrices (pure Python floats, no n x n projector is formed).
 """
 
 from __future__ import annotations
 
 import logging
+import math
 from collections.abc import Sequence
 
 import numpy as np
@@ -35,10 +56,15 @@ from numpy.typing import ArrayLike, NDArray
 from dexik.exceptions import NumericalError, TaskError
 
 __all__ = [
+    "GRAM_COND2_MAX",
     "adaptive_damped_pinv",
     "adaptive_damping",
+    "augmented_coefficients",
+    "block_gram_row_inverse",
     "damped_pinv",
     "damped_pinv_from_svd",
+    "gram_project_out",
+    "gram_row_inverse",
     "nullspace_basis",
     "nullspace_projector",
     "numerical_rank",
@@ -46,6 +72,7 @@ __all__ = [
     "pinv_and_projector",
     "pinv_from_svd",
     "row_space_projector_from_svd",
+    "small_spd_solve",
     "strict_recursive",
     "thin_svd",
     "weighted_pinv",
@@ -56,6 +83,12 @@ logger = logging.getLogger(__name__)
 FloatArray = NDArray[np.float64]
 
 DEFAULT_RCOND = 1e-10
+
+#: bound on ``||J||_F² ||J^+||_F²`` (>= ``cond_2(J)²``) under which the Gram kernels are used
+GRAM_COND2_MAX = 1e4
+#: range of ``||J||_F²`` for the Gram kernels (outside: SVD, which rescales)
+_GRAM_TINY = 1e-150
+_GRAM_HUGE = 1e150
 
 
 # --------------------------------------------------------------------------------------------
@@ -421,3 +454,285 @@ def strict_recursive(
         xdot = xdot + pinv_from_svd(U, s, Vt, r) @ (v - J @ xdot)
         N = N - row_space_projector_from_svd(Vt, r)
     return xdot
+
+
+# --------------------------------------------------------------------------------------------
+# fast kernels: normal equations of well-conditioned full-row-rank matrices (no SVD)
+# --------------------------------------------------------------------------------------------
+
+
+def gram_row_inverse(J: FloatArray) -> tuple[FloatArray, float, float] | None:
+    """``(Y, ||J||_F², ||J^+||_F²)`` with ``Y = (J J^T)^-1 J`` (``J^+ = Y^T``), or ``None``.
+
+    ``None`` unless ``J`` (m x n, ``1 <= m <= n``) surely has full row rank and
+    ``||J||_F² ||J^+||_F² <= GRAM_COND2_MAX`` (see the module docstring); ``||J^+||_F²`` is
+    ``tr (J J^T)^-1 = sum 1/s_i²``. One row ``a``: ``Y = a / ||a||²``; two rows: the closed-form
+    inverse of the 2 x 2 Gram matrix; more: its LU inverse. (An inverse, not a solve: for a
+    singular Gram matrix and a right-hand side in its range, the solve of ``(J J^T) Y = J`` can
+    look harmless, while the inverse then has a huge or non-positive diagonal.)
+    """
+    m, n = J.shape
+    if m == 1:
+        aa = float(np.vdot(J, J))
+        if not _GRAM_TINY < aa < _GRAM_HUGE:
+            return None
+        return J / aa, aa, 1.0 / aa
+    if m == 0 or m > n:
+        return None
+    G = J @ J.T
+    if m == 2:
+        (g00, g01), (g10, g11) = G.tolist()
+        tr = g00 + g11
+        if not _GRAM_TINY < tr < _GRAM_HUGE:
+            return None
+        det = g00 * g11 - g01 * g10
+        if not (det > 0.0 and tr * tr <= GRAM_COND2_MAX * det):
+            return None
+        inv = np.array(((g11 / det, -g01 / det), (-g10 / det, g00 / det)))
+        return inv @ J, tr, tr / det
+    aa = float(np.vdot(J, J))
+    if not _GRAM_TINY < aa < _GRAM_HUGE:
+        return None
+    try:
+        Ginv = np.linalg.inv(G)
+    except np.linalg.LinAlgError:
+        return None
+    diag = Ginv.diagonal().tolist()
+    tr_inv = sum(diag)
+    if not (min(diag) > 0.0 and aa * tr_inv <= GRAM_COND2_MAX):
+        return None
+    return Ginv @ J, aa, tr_inv
+
+
+def block_gram_row_inverse(
+    J: FloatArray,
+    rows: Sequence[NDArray[np.intp]],
+    local: Sequence[NDArray[np.intp]],
+    outside: NDArray[np.intp],
+    *,
+    gram: FloatArray | None = None,
+    gram_index: Sequence[NDArray[np.intp]] | None = None,
+) -> tuple[FloatArray, float, float] | None:
+    """:func:`gram_row_inverse` of a block-diagonal (after permutation) ``J``, as ``(Y, ...)``.
+
+    Per block shape (a group): ``rows``, the row indices of its blocks ``(count, m_b)``, and
+    ``local``, the flat indices of their ``m_b x m_b`` diagonal blocks in an ``m x m`` matrix;
+    ``outside``: the flat indices into ``J`` (C order) of every entry in no block. Blocks must
+    have disjoint rows and columns and cover every row (the caller checks this once). ``None``
+    if an entry outside the blocks is not exactly zero or the matrix is not surely well
+    conditioned. Then ``J J^T`` is block diagonal, ``(J J^T)^-1 = blockdiag((J_b J_b^T)^-1)``
+    (one batched LU inverse per group) and ``Y = (J J^T)^-1 J`` (m x n, the transpose of
+    ``J^+ = blockdiag(J_b^+)``).
+
+    ``gram`` (optional): a matrix holding ``J J^T`` (e.g. the Gram matrix of a taller stack whose
+    first rows are ``J``) and ``gram_index`` the flat indices of the blocks' ``J_b J_b^T`` in it
+    (``(count, m_b, m_b)`` per group): read instead of recomputed.
+    """
+    if outside.size and np.count_nonzero(J.take(outside)):
+        return None
+    aa = float(np.vdot(J, J))
+    if not _GRAM_TINY < aa < _GRAM_HUGE:
+        return None
+    m = J.shape[0]
+    Ginv = np.zeros((m, m))
+    for g, idx in enumerate(rows):
+        if gram is not None and gram_index is not None:
+            Gb = gram.take(gram_index[g])
+        else:
+            Jr = J.take(idx, axis=0)
+            Gb = Jr @ Jr.transpose(0, 2, 1)
+        try:
+            Ginv.put(local[g], np.linalg.inv(Gb))
+        except np.linalg.LinAlgError:
+            return None
+    diag = Ginv.diagonal().tolist()
+    tr_inv = sum(diag)
+    if not (min(diag) > 0.0 and aa * tr_inv <= GRAM_COND2_MAX):
+        return None
+    return Ginv @ J, aa, tr_inv
+
+
+def gram_project_out(
+    N: FloatArray, A: FloatArray, frob2_A: float, *, rcond: float = DEFAULT_RCOND
+) -> FloatArray | None:
+    """``N - (A N)^+ (A N)`` without an SVD, or ``None`` (then use the SVD).
+
+    ``N`` is the projector onto the null space of the tasks above, ``A`` (m x n) the next task's
+    Jacobian and ``frob2_A = ||A||_F²``. With ``B = A N`` and ``Y = (B B^T)^-1 B``
+    (:func:`gram_row_inverse`) the row-space projector of ``B`` is ``B^T Y``; for one row this is
+    the rank-one update ``N - b^T b / ||b||²``. ``None`` when the SVD could cut a singular value
+    of ``B`` (the cutoff is ``rcond ||A||_F``: accepted only if ``1 / ||B^+||_F² <= s_min(B)²``
+    exceeds ``4 rcond² ||A||_F²``) or ``B`` is not well conditioned. Returns a new array.
+    """
+    B = A @ N
+    res = gram_row_inverse(B)
+    if res is None:
+        return None
+    Y, _, yy = res
+    if not 4.0 * rcond * rcond * frob2_A * yy < 1.0:
+        return None
+    return N - B.T @ Y
+
+
+def small_spd_solve(
+    G: Sequence[Sequence[float]], v: Sequence[float], start: int, end: int
+) -> tuple[list[float], float] | None:
+    """``(w, tr G_kk)`` with ``w = G_kk^-1 v[start:end]``, ``G_kk = G[start:end, start:end]`` (a
+    Gram matrix ``A A^T`` given as nested lists), or ``None``.
+
+    Python floats (for 1 to 6 rows: no array overhead): one row ``w = v / a``, two rows the
+    closed-form inverse, more a Cholesky factorization ``G_kk = L L^T`` and ``L^-1``. ``None``
+    unless ``tr`` is in a safe range, ``G_kk`` is positive definite and
+    ``tr G_kk tr G_kk^-1 <= GRAM_COND2_MAX`` (``>= cond_2(G_kk) = cond_2(A)²``).
+    """
+    m = end - start
+    if m == 1:
+        a = G[start][start]
+        if not _GRAM_TINY < a < _GRAM_HUGE:
+            return None
+        return [v[start] / a], a
+    if m == 2:
+        g00, g01 = G[start][start], G[start][start + 1]
+        g10, g11 = G[start + 1][start], G[start + 1][start + 1]
+        tr = g00 + g11
+        if not _GRAM_TINY < tr < _GRAM_HUGE:
+            return None
+        det = g00 * g11 - g01 * g10
+        if not (det > 0.0 and tr * tr <= GRAM_COND2_MAX * det):
+            return None
+        v0, v1 = v[start], v[start + 1]
+        return [(g11 * v0 - g01 * v1) / det, (g00 * v1 - g10 * v0) / det], tr
+    if m < 1 or m > 6:
+        return None
+    tr = sum(G[start + i][start + i] for i in range(m))
+    if not _GRAM_TINY < tr < _GRAM_HUGE:
+        return None
+    # Cholesky G_kk = L L^T (lower)
+    L: list[list[float]] = []
+    for i in range(m):
+        Gi = G[start + i]
+        row: list[float] = []
+        for j in range(i):
+            Lj = L[j]
+            row.append((Gi[start + j] - sum(row[p] * Lj[p] for p in range(j))) / Lj[j])
+        piv = Gi[start + i] - sum(x * x for x in row)
+        if not piv > 0.0:
+            return None
+        row.append(math.sqrt(piv))
+        L.append(row)
+    # K = L^-1 (lower): tr G_kk^-1 = ||K||_F², and w = K^T (K v)
+    K: list[list[float]] = []
+    for i in range(m):
+        Li = L[i]
+        row = [0.0] * (i + 1)
+        row[i] = 1.0 / Li[i]
+        for j in range(i):
+            row[j] = -sum(Li[p] * K[p][j] for p in range(j, i)) / Li[i]
+        K.append(row)
+    tr_inv = sum(x * x for row in K for x in row)
+    if not tr * tr_inv <= GRAM_COND2_MAX:
+        return None
+    z = [sum(K[i][p] * v[start + p] for p in range(i + 1)) for i in range(m)]
+    w = [sum(K[p][i] * z[p] for p in range(i, m)) for i in range(m)]
+    return w, tr
+
+
+def augmented_coefficients(
+    H: Sequence[Sequence[float]],
+    G: Sequence[Sequence[float]],
+    v: Sequence[float],
+    sizes: Sequence[int],
+    *,
+    rcond: float = DEFAULT_RCOND,
+) -> tuple[list[float], list[int]] | None:
+    """Eq. (13) below a main task in the row space of ``M = A N_1``: ``(c, ranks)`` or ``None``.
+
+    ``A = [A_2; ...; A_p]`` stacks the Jacobians of the lower levels (``sizes``: their row
+    counts, L rows in all), ``N_1`` is the main task's (symmetric) projector and ``v`` the
+    stacked targets. ``H = M M^T`` and ``G = A A^T`` (L x L, nested lists). Returns ``c`` (L) with
+
+        c^T M = sum_{k>=2} N_1..k-1 A_k^+ v_k,      N_1..k = I - [J_1; A_2..A_k]^+ [J_1; A_2..A_k],
+
+    and the rank of every ``A_k`` (as the SVD would count it), so that the CLIK velocity is
+    ``J_1^+ v_1 + c^T M``. The projectors are never formed: since ``N_1..k-1`` is ``N_1`` minus
+    the projector onto an orthogonal basis ``u_i = R_i M`` (``d_i = ||u_i||²``) of the projected
+    rows of levels 2..k-1, ``A_k N_1..k-1 = P M`` with ``P = E_k - sum_i (q_i / d_i) R_i``,
+    ``q_i = M_k u_i^T = H R_i^T`` (for ``u`` in the range of ``N_1``, ``A_k u^T = M_k u^T``); the
+    term of level k is ``w^T P M`` with ``w = (A_k A_k^T)^-1 v_k`` (:func:`small_spd_solve`), and
+    Gram–Schmidt of the rows of ``P M`` (inner products from ``H``) extends the basis.
+
+    ``None`` (then the caller runs the dense projector updates) unless every ``A_k`` is well
+    conditioned (:func:`small_spd_solve`) and every level above the last has one or two rows
+    whose projections the SVD would all keep and that are well resolved: each Gram–Schmidt pivot
+    at least ``||A_k row||² / GRAM_COND2_MAX`` (bounding the cancellation of the Gram form), and
+    a lower bound on ``s_min(A_k N_1..k-1)²`` above ``4 rcond² ||A_k||_F²`` (the SVD's cutoff is
+    ``rcond ||A_k||_F``).
+    """
+    n_rows = len(v)
+    coef = [0.0] * n_rows
+    ranks: list[int] = []
+    # orthogonal basis of the projected rows of the levels done, u_i = R_i M: R_i (its entries
+    # up to the row it came from, where it is 1; zero beyond), q_i[s] = M_s u_i^T (valid for s
+    # at or after that row) and d_i = ||u_i||²
+    basis: list[tuple[list[float], list[float], float]] = []
+    cut = 4.0 * rcond * rcond
+    delta = 1.0 / GRAM_COND2_MAX
+    last = len(sizes) - 1
+    start = 0
+    for k, m in enumerate(sizes):
+        end = start + m
+        if m == 1:
+            frob2 = G[start][start]
+            if not _GRAM_TINY < frob2 < _GRAM_HUGE:
+                return None
+            w = [v[start] / frob2]
+        else:
+            sol = small_spd_solve(G, v, start, end)
+            if sol is None:
+                return None
+            w, frob2 = sol
+        ranks.append(m)
+        # the term w^T P M, P = the level's rows projected against the levels above:
+        # P_r = e_r - sum_i (q_i[r] / d_i) R_i
+        for r in range(start, end):
+            w_r = w[r - start]
+            coef[r] += w_r
+            for R, q, d in basis:
+                f = w_r * q[r] / d
+                for j, R_j in enumerate(R):
+                    coef[j] -= f * R_j
+        if k == last:
+            break
+        # Gram–Schmidt of the level's projected rows, appended to the basis
+        n_above = len(basis)
+        tr = 0.0
+        det = 1.0
+        for r in range(start, end):
+            R = [0.0] * (r + 1)
+            R[r] = 1.0
+            q = list(H[r])
+            for i, (Ri, qi, di) in enumerate(basis):
+                if i == n_above:
+                    tr += q[r]  # ||row r of A_k N_1..k-1||²
+                f = qi[r] / di
+                for j, R_ij in enumerate(Ri):
+                    R[j] -= f * R_ij
+                for s in range(r, n_rows):
+                    q[s] -= f * qi[s]
+            d = q[r]
+            if len(basis) == n_above:
+                tr += d
+            if not (d > 0.0 and d >= delta * G[r][r]):
+                return None
+            det *= d
+            basis.append((R, q, d))
+        # the level's projected rows B, with Gram matrix g (det = prod d, tr): for one row
+        # s_min(B)² = d; for two tr g^-1 = tr / det, s_min(B)² >= det / tr (cond bound as in
+        # small_spd_solve); more rows: not handled here
+        if m == 1:
+            if not det > cut * frob2:
+                return None
+        elif m > 2 or not (det > cut * frob2 * tr and tr * tr <= GRAM_COND2_MAX * det):
+            return None
+        start = end
+    return coef, ranks

@@ -15,7 +15,7 @@ import numpy as np
 
 from dexik.exceptions import TaskError
 from dexik.kinematics.grasp import GraspModel
-from dexik.tasks.task import FloatArray, FunctionTask, TaskContext, selection_rows
+from dexik.tasks.task import FloatArray, FunctionTask, TaskContext, read_only, selection_rows
 
 
 class CenteringTask(FunctionTask):
@@ -62,11 +62,14 @@ class CenteringTask(FunctionTask):
                 self._about_idx.append(j)
             else:
                 self._about_const.append(float(by_name[c].xi0[0]))
-        self._J = S - about_rows
+        self._J = read_only(S - about_rows)
         self._n_about = len(self.about)
+        self._about_const_sum = sum(self._about_const)  # the hard fingers' constant xi
 
     def middle(self, x: FloatArray) -> float:
-        total = sum(self._about_const) + sum(float(x[j]) for j in self._about_idx)
+        total = self._about_const_sum
+        if self._about_idx:
+            total += sum(float(x[j]) for j in self._about_idx)
         return total / self._n_about
 
     def function(self, ctx: TaskContext) -> tuple[FloatArray, FloatArray]:

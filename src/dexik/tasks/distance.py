@@ -17,7 +17,7 @@ import numpy as np
 
 from dexik.exceptions import TaskError
 from dexik.kinematics.grasp import GraspModel
-from dexik.tasks.task import FloatArray, FunctionTask, TaskContext, selection_rows
+from dexik.tasks.task import FloatArray, FunctionTask, TaskContext, read_only, selection_rows
 
 
 class ContactDistanceTask(FunctionTask):
@@ -27,6 +27,8 @@ class ContactDistanceTask(FunctionTask):
         super().__init__(name or f"distance_{a}_{b}", **kwargs)
         self.a, self.b, self.absolute = a, b, absolute
         self._D: FloatArray | None = None
+        self._J_pos: FloatArray | None = None
+        self._J_neg: FloatArray | None = None
 
     def bind(self, model: GraspModel) -> None:
         names = []
@@ -41,17 +43,21 @@ class ContactDistanceTask(FunctionTask):
             names.append(matches[0])
         idx, S = selection_rows(model, names, self.name)
         self._idx = idx
-        self._D = S[1] - S[0]
+        self._i_a, self._i_b = int(idx[0]), int(idx[1])
+        self._D = read_only(S[1] - S[0])
+        # the Jacobian is one of two constant rows, +D or -D (the sign of |d|): built once
+        self._J_pos = read_only(self._D.reshape(1, -1))
+        self._J_neg = read_only(-self._J_pos)
 
     def function(self, ctx: TaskContext) -> tuple[FloatArray, FloatArray]:
-        if self._D is None:
+        if self._J_pos is None:
             self.bind(ctx.model)
-        assert self._D is not None
-        d = float(ctx.x[self._idx[1]] - ctx.x[self._idx[0]])
+        assert self._J_pos is not None and self._J_neg is not None
+        x = ctx.x
+        d = float(x[self._i_b]) - float(x[self._i_a])
         if self.absolute:
-            s = 1.0 if d >= 0 else -1.0
-            return np.array([abs(d)]), (s * self._D).reshape(1, -1)
-        return np.array([d]), self._D.reshape(1, -1)
+            return np.array([abs(d)]), self._J_pos if d >= 0 else self._J_neg
+        return np.array([d]), self._J_pos
 
 
 class FingertipDistanceTask(FunctionTask):

@@ -27,4 +27,5 @@ class JointLimitTask(FunctionTask):
         if self._S is None:
             self.bind(ctx.model)
         assert self._S is not None
-        return ctx.x[self._index].copy(), self._S
+        # fancy indexing returns a fresh array; the selection row is constant and read-only
+        return ctx.x[self._index], self._S

@@ -14,6 +14,7 @@ scheme, eq. 12, uses only the latter).
 
 from __future__ import annotations
 
+import math
 from typing import cast
 
 import numpy as np
@@ -24,6 +25,9 @@ from dexik.spatial import pose_error_spatial
 from dexik.tasks.rows import TaskRows
 from dexik.tasks.task import FloatArray, Task, TaskContext
 from dexik.trajectory import Trajectory
+
+_PI = math.pi
+_TWO_PI = 2.0 * math.pi
 
 
 class ObjectPoseTask(Task):
@@ -72,20 +76,38 @@ class ObjectPoseTask(Task):
         if self._blocks is None:
             self.bind(ctx.model)
         pose_d, v_d = self.trajectory.sample(ctx.t)
-        E = self._errors(ctx, pose_d)
-        GT = ctx.state.grasp_transposes()  # (N, m, m)
-        ff = GT @ np.asarray(v_d, dtype=float)
-        fb = np.einsum("nij,nj->ni", GT, self.K * E)
-        norms = np.sqrt(np.einsum("ij,ij->i", E, E))
-        return TaskRows(
+        state = ctx.state
+        arrays = state.planar_arrays
+        if arrays is not None:
+            # planar fast path: the errors in Python floats (N is small), as _errors computes
+            # them: e = x_d - x_o,i with the angle difference wrapped to (-pi, pi]
+            x_d, y_d, phi_d = np.asarray(pose_d, dtype=float).tolist()
+            errors: list[tuple[float, float, float]] = []
+            for (ox, oy), ((r00, _), (r10, _)) in zip(
+                arrays.o_o.tolist(), arrays.R_o.tolist(), strict=True
+            ):
+                dphi = phi_d - math.atan2(r10, r00)
+                errors.append((x_d - ox, y_d - oy, _PI - (_PI - dphi) % _TWO_PI))
+            E = np.array(errors)
+            norms = [math.hypot(*e) for e in errors]
+            GT = arrays.G_T  # (N, m, m): read, never written, so no copy is needed
+        else:
+            E = self._errors(ctx, pose_d)
+            norms = [math.hypot(*row) for row in E.tolist()]
+            GT = state.grasp_transposes()
+        ff = (GT @ np.asarray(v_d, dtype=float)).reshape(-1)
+        fb = (GT @ (self.K * E)[:, :, None]).reshape(-1)  # G_i^T (K e_o,i), stacked
+        # library rows: shapes hold by construction, no __post_init__ validation needed
+        return TaskRows.trusted(
             self.name,
-            ctx.state.stacked_jacobian(),
+            state.stacked_jacobian(),
             "equality",
-            feedforward=ff.reshape(-1),
-            feedback=fb.reshape(-1),
+            feedforward=ff,
+            feedback=fb,
             error=E.reshape(-1),
-            info={"mean_error_norm": float(np.mean(norms)), "max_error_norm": float(np.max(norms))},
+            info={"mean_error_norm": sum(norms) / len(norms), "max_error_norm": max(norms)},
             blocks=self._blocks,
+            target=ff + fb,
         )
 
     def signals(self, ctx: TaskContext) -> dict[str, float]:

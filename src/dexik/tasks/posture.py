@@ -21,4 +21,5 @@ class PostureTask(FunctionTask):
         if self._S is None:
             self.bind(ctx.model)
         assert self._S is not None
-        return ctx.x[self._idx].copy(), self._S
+        # fancy indexing returns a fresh array; the selection matrix is constant and read-only
+        return ctx.x[self._idx], self._S

@@ -14,7 +14,7 @@ import numpy as np
 from dexik.exceptions import TaskError
 from dexik.kinematics.grasp import GraspModel
 from dexik.tasks.rows import TaskRows
-from dexik.tasks.task import FloatArray, Task, TaskContext
+from dexik.tasks.task import FloatArray, Task, TaskContext, read_only
 
 
 class RegularizationTask(Task):
@@ -24,14 +24,23 @@ class RegularizationTask(Task):
         self._I: FloatArray | None = None
 
     def bind(self, model: GraspModel) -> None:
-        self._I = np.eye(model.n_variables)
+        self._I = read_only(np.eye(model.n_variables))
 
     def rows(self, ctx: TaskContext) -> TaskRows:
         if self._I is None:
             self.bind(ctx.model)
         assert self._I is not None
         n = self._I.shape[0]
-        return TaskRows(self.name, self._I, "equality", feedforward=np.zeros(n), weight=self.weight)
+        if not (np.isfinite(self.weight) and self.weight > 0):  # user input: keep the check
+            raise TaskError(f"task {self.name!r}: weight {self.weight} must be finite and > 0")
+        return TaskRows.trusted(
+            self.name,
+            self._I,
+            "equality",
+            feedforward=np.zeros(n),
+            weight=self.weight,
+            target=np.zeros(n),
+        )
 
 
 class RateBoundsTask(Task):
@@ -61,11 +70,14 @@ class RateBoundsTask(Task):
             if not v > 0:
                 raise TaskError(f"task {self.name!r}: limit for {k!r} is {v}, expected > 0")
             b[model.variable_names.index(k)] = v
-        self._bounds = b
-        self._I = np.eye(model.n_variables)
+        self._bounds = read_only(b)
+        self._lower = read_only(-b)
+        self._I = read_only(np.eye(model.n_variables))
 
     def rows(self, ctx: TaskContext) -> TaskRows:
         if self._bounds is None:
             self.bind(ctx.model)
         assert self._bounds is not None
-        return TaskRows(self.name, self._I, "inequality", lower=-self._bounds, upper=self._bounds)
+        return TaskRows.trusted(
+            self.name, self._I, "inequality", lower=self._lower, upper=self._bounds
+        )

@@ -11,15 +11,23 @@ system (the hand's joints followed by the contact variables, the paper's ``[q; e
 task is inactive and its Jacobian takes no part in the projectors of lower tasks, see eq. (13) of
 the paper). ``blocks`` optionally splits an equality into independent sub-problems
 ``(row indices, column indices)`` (one per extended finger for the object-pose task): the paper's
-decentralized per-finger CLIK loops solve each block alone. ``weight`` scales the rows of a task inside its priority level (weighted least squares
-within a level; strict priorities between levels).
+decentralized per-finger CLIK loops solve each block alone. ``weight`` scales the rows of a
+task inside its priority level (weighted least squares within a level; strict priorities between
+levels).
+
+Construction: ``TaskRows(...)`` validates its input (shapes, kind, weight), as user input must be.
+The library's own tasks build their rows on the control loop's hot path with
+:meth:`TaskRows.trusted`, which skips that validation (their shapes hold by construction) and may
+carry the precomputed ``target``. Either way the solvers still check every array for NaN/inf
+(:meth:`TaskRows.check_finite`).
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import NDArray
@@ -74,13 +82,69 @@ class TaskRows:
         if not (np.isfinite(self.weight) and self.weight > 0):
             raise TaskError(f"task {self.name!r}: weight {self.weight} must be finite and > 0")
 
+    @classmethod
+    def trusted(
+        cls,
+        name: str,
+        J: FloatArray,
+        kind: Kind = "equality",
+        *,
+        feedforward: FloatArray | None = None,
+        feedback: FloatArray | None = None,
+        lower: FloatArray | None = None,
+        upper: FloatArray | None = None,
+        weight: float = 1.0,
+        gain: float = 1.0,
+        active: bool = True,
+        error: FloatArray | None = None,
+        info: dict[str, float] | None = None,
+        blocks: tuple[tuple[NDArray[np.intp], NDArray[np.intp]], ...] | None = None,
+        target: FloatArray | None = None,
+    ) -> TaskRows:
+        """Rows built by library code, **without** the validation of ``__post_init__``.
+
+        For the hot path of the control loop only: the caller guarantees what ``__init__`` would
+        check (``J`` 2-D float, vectors of length ``J.shape[0]``, a known ``kind``, a finite
+        positive ``weight``). ``target``, if given, must equal ``feedforward + feedback``; it is
+        then returned by :attr:`target` (made read-only) instead of being recomputed. User input
+        goes through ``TaskRows(...)``, which validates.
+        """
+        self = object.__new__(cls)
+        d: dict[str, Any] = {
+            "name": name,
+            "J": J,
+            "kind": kind,
+            "feedforward": feedforward,
+            "feedback": feedback,
+            "lower": lower,
+            "upper": upper,
+            "weight": weight,
+            "gain": gain,
+            "active": active,
+            "error": error,
+            "info": {} if info is None else info,
+            "blocks": blocks,
+        }
+        if target is not None:
+            target.flags.writeable = False
+            d["_target"] = target
+        object.__setattr__(self, "__dict__", d)  # frozen: bypass the dataclass __setattr__
+        return self
+
     @property
     def dim(self) -> int:
         return int(self.J.shape[0])
 
     @property
     def target(self) -> FloatArray:
-        """``feedforward + feedback`` of an equality (zeros where either is absent)."""
+        """``feedforward + feedback`` of an equality (zeros where either is absent).
+
+        A fresh array, except for rows made by :meth:`trusted` with a precomputed ``target``,
+        which return that (read-only) array.
+        """
+        cached: FloatArray | None = self.__dict__.get("_target")
+        if cached is not None:
+            return cached
         out = np.zeros(self.dim)
         if self.feedforward is not None:
             out = out + self.feedforward
@@ -94,11 +158,23 @@ class TaskRows:
     def upper_or_inf(self) -> FloatArray:
         return np.full(self.dim, np.inf) if self.upper is None else self.upper
 
+    def surely_finite(self) -> bool:
+        """True if the arrays of an equality are surely finite (one dot product per array).
+
+        False means "test entry by entry" (:meth:`check_finite`): a NaN/inf, an overflow of
+        huge entries, or an inequality (whose bounds may be infinite).
+        """
+        return self.kind == "equality" and _screen_finite(self.J, self.feedforward, self.feedback)
+
     def check_finite(self) -> None:
         """Raise :class:`NumericalError` naming the task and matrix if NaN/inf is present.
 
-        Inequality bounds may be infinite (one-sided) but never NaN.
+        Inequality bounds may be infinite (one-sided) but never NaN. An equality is first
+        screened with one dot product per array (``x . x`` is finite iff every entry is, barring
+        overflow of huge entries, which then takes the entry-wise test).
         """
+        if self.surely_finite():
+            return
         if not np.all(np.isfinite(self.J)):
             raise NumericalError(f"task {self.name!r}: Jacobian J has NaN or inf entries")
         if self.kind == "equality":
@@ -109,6 +185,15 @@ class TaskRows:
             for label, vec in (("lower", self.lower), ("upper", self.upper)):
                 if vec is not None and np.any(np.isnan(vec)):
                     raise NumericalError(f"task {self.name!r}: {label} has NaN entries")
+
+
+def _screen_finite(J: FloatArray, *vectors: FloatArray | None) -> bool:
+    """True if ``J`` and every given vector are surely finite (False: test entry-wise)."""
+    total = float(np.vdot(J, J))
+    for vec in vectors:
+        if vec is not None:
+            total += float(np.vdot(vec, vec))
+    return math.isfinite(total)
 
 
 @dataclass(frozen=True)

@@ -22,7 +22,7 @@ from __future__ import annotations
 import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
-from typing import Literal
+from typing import Literal, TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -117,6 +117,7 @@ class FunctionTask(Task):
         self.gamma = float(gamma)
         self.weight = float(weight)
         self._last_value: FloatArray | None = None
+        self._zeros: FloatArray | None = None  # the constant feed-forward of track mode
 
     @abstractmethod
     def function(self, ctx: TaskContext) -> tuple[FloatArray, FloatArray]:
@@ -128,10 +129,10 @@ class FunctionTask(Task):
 
     def _gain_variable(self, g: FloatArray, e: FloatArray) -> float:
         if self.gain_input == "error_norm":
-            return float(np.linalg.norm(e))
+            return _norm(e)
         if self.gain_input == "abs":
-            return float(np.linalg.norm(g))
-        return float(g[0]) if g.size == 1 else float(np.linalg.norm(g))
+            return _norm(g)
+        return float(g[0]) if g.size == 1 else _norm(g)
 
     def rows(self, ctx: TaskContext) -> TaskRows:
         g, J = self.function(ctx)
@@ -169,17 +170,28 @@ class FunctionTask(Task):
             active = on
         else:
             active = k > 0.0
-        return TaskRows(
+        feedback = k * e
+        weight = self.weight
+        if not 0.0 < weight < math.inf:  # what TaskRows(...) would check
+            raise TaskError(f"task {self.name!r}: weight {weight} must be finite and > 0")
+        zeros = self._zeros
+        if zeros is None or zeros.shape != g.shape:
+            zeros = self._zeros = read_only(np.zeros(g.shape))
+        # library rows: the shapes hold by construction (no __post_init__ validation); the
+        # feed-forward is a constant zero vector and the target 0 + k e is the feedback itself
+        # (both read-only)
+        return TaskRows.trusted(
             self.name,
             J,
             "equality",
-            feedforward=np.zeros(g.shape),
-            feedback=k * e,
-            weight=self.weight,
+            feedforward=zeros,
+            feedback=feedback,
+            weight=weight,
             gain=k,
             active=active,
             error=e,
             info={"value": _scalar(g), "gain_variable": v},
+            target=feedback,
         )
 
     def signals(self, ctx: TaskContext) -> dict[str, float]:
@@ -188,13 +200,30 @@ class FunctionTask(Task):
 
 
 def _scalar(g: FloatArray) -> float:
-    return float(g[0]) if g.size == 1 else float(np.linalg.norm(g))
+    return float(g[0]) if g.size == 1 else _norm(g)
+
+
+def _norm(v: FloatArray) -> float:
+    """Euclidean norm of a vector (``np.linalg.norm`` without its dispatch overhead)."""
+    if v.size == 1:
+        return abs(float(v[0]))
+    return math.sqrt(float(np.dot(v, v)))
+
+
+ArrayT = TypeVar("ArrayT", bound=np.ndarray)
+
+
+def read_only(a: ArrayT) -> ArrayT:
+    """``a`` marked read-only: a task's constant array, built once and returned every step."""
+    a.flags.writeable = False
+    return a
 
 
 def selection_rows(
     model: GraspModel, names: list[str], owner: str
 ) -> tuple[NDArray[np.intp], FloatArray]:
-    """Indices of named variables and the matrix selecting them (len(names) x n)."""
+    """Indices of named variables and the matrix selecting them (len(names) x n), both read-only
+    (tasks return the matrix as their constant Jacobian at every step)."""
     idx = []
     for name in names:
         if name not in model.variable_names:
@@ -205,4 +234,4 @@ def selection_rows(
         idx.append(model.variable_names.index(name))
     S = np.zeros((len(idx), model.n_variables))
     S[np.arange(len(idx)), idx] = 1.0
-    return np.array(idx, dtype=np.intp), S
+    return read_only(np.array(idx, dtype=np.intp)), read_only(S)
