@@ -300,6 +300,14 @@ def _integrate(
     return x_next
 
 
+def _append(d: dict[str, list[float]], key: str, value: float, k: int) -> None:
+    """Append row k's value under ``key`` (a column first seen at row k starts NaN-padded)."""
+    column = d.get(key)
+    if column is None:
+        column = d[key] = [math.nan] * k
+    column.append(value)
+
+
 def _record_step(
     out: StepOutput,
     res: dict[str, list[float]],
@@ -308,23 +316,21 @@ def _record_step(
     k: int,
 ) -> None:
     for report in out.result.levels:
-        res.setdefault(f"residual.{report.name}", [math.nan] * k).append(report.residual)
+        _append(res, f"residual.{report.name}", report.residual, k)
     pose = None
     for level in out.levels:
         for task in level.tasks:
-            gains.setdefault(f"gain.{task.name}", [math.nan] * k).append(
-                task.gain if task.active else 0.0
-            )
-            if "value" in task.info:
-                tasks.setdefault(f"value.{task.name}", [math.nan] * k).append(task.info["value"])
+            _append(gains, f"gain.{task.name}", task.gain if task.active else 0.0, k)
+            info = task.info
+            if "value" in info:
+                _append(tasks, f"value.{task.name}", info["value"], k)
             if task.kind == "equality" and task.error is not None:
-                tasks.setdefault(f"error.{task.name}", [math.nan] * k).append(
-                    float(np.linalg.norm(task.error))
-                )
-            if "mean_error_norm" in task.info and pose is None:
-                pose = task.info["mean_error_norm"]
+                e = task.error
+                _append(tasks, f"error.{task.name}", math.sqrt(float(e @ e)), k)
+            if pose is None and "mean_error_norm" in info:
+                pose = info["mean_error_norm"]
     if pose is not None:
-        res.setdefault("pose_error", [math.nan] * k).append(pose)
+        _append(res, "pose_error", pose, k)
     _pad(k + 1, res, gains, tasks)
 
 
