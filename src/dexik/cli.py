@@ -220,6 +220,21 @@ def cmd_schema(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_bench(args: argparse.Namespace) -> int:
+    from dexik.bench import full_config, quick_config, run_and_write
+
+    config = quick_config() if args.quick else full_config()
+    results, files = run_and_write(
+        config, Path(args.out), progress=lambda msg: log.info("bench: %s", msg)
+    )
+    for t in results["targets"]:
+        met = {True: "met", False: "MISSED", None: "not measured"}[t["met"]]
+        value = "-" if t["measured"] is None else f"{t['measured']:.3g}"
+        print(f"{t['target']}: {value} (limit {t['limit']:g} {t['unit']}) {met}")
+    print(f"bench ({config.mode}, {results['wall_s']:.1f} s) -> {files[0].parent}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="dexik", description="Task-priority IK for multi-fingered manipulation"
@@ -256,6 +271,10 @@ def build_parser() -> argparse.ArgumentParser:
     pl.add_argument("run_dir")
     pl.add_argument("--no-gif", action="store_true")
     pl.set_defaults(func=cmd_plot)
+    b = sub.add_parser("bench", help="solver benchmarks: speed, accuracy, failures")
+    b.add_argument("--quick", action="store_true", help="a short run (under a minute)")
+    b.add_argument("--out", default=str(Path("runs") / "bench"), help="output folder")
+    b.set_defaults(func=cmd_bench)
     s = sub.add_parser("schema", help="print the configuration's JSON Schema")
     s.set_defaults(func=cmd_schema)
     return p
