@@ -198,7 +198,7 @@ def test_non_orthogonal_chart_is_rejected_with_the_cosine() -> None:
 
 
 # --- contacts and extended fingers ------------------------------------------------------------
-def _check_object_through_finger(model: GraspModel, x: np.ndarray) -> None:
+def _assert_object_twists_match_fd(model: GraspModel, x: np.ndarray) -> None:
     """J_o,i = G_i^-T J~_i must equal the finite-difference twist of the object through finger i;
     this checks J_i (eq. 1), J_xi, J_theta, J_eta, G_i and J~_i at once (eq. 9).
 
@@ -231,7 +231,7 @@ def test_planar_extended_jacobians_match_finite_differences(surface, kind: str) 
     rng = np.random.default_rng(8)
     for _ in range(N_RANDOM):
         model, x = random_grasp(rng, planar=True, surface=surface, kinds=[kind, "point", "hard"])
-        _check_object_through_finger(model, x)
+        _assert_object_twists_match_fd(model, x)
 
 
 @pytest.mark.parametrize("kind", ["point", "hard", "soft"])
@@ -240,7 +240,7 @@ def test_spatial_extended_jacobians_match_finite_differences(surface, kind: str)
     rng = np.random.default_rng(9)
     for _ in range(N_RANDOM):
         model, x = random_grasp(rng, planar=False, surface=surface, kinds=[kind, kind])
-        _check_object_through_finger(model, x)
+        _assert_object_twists_match_fd(model, x)
 
 
 def test_contact_variable_counts_per_type() -> None:

@@ -78,7 +78,7 @@ def assert_states_equal(fast: GraspState, ref: GraspState, model: GraspModel) ->
         _assert_close(fast.hand.frame_transforms[name], T, f"frame {name}")
 
 
-def _compare(model: GraspModel, x: np.ndarray) -> None:
+def _assert_fast_equals_reference(model: GraspModel, x: np.ndarray) -> None:
     assert_states_equal(model.evaluate(x), model.evaluate(x, fast=False), model)
 
 
@@ -168,10 +168,10 @@ def test_bar_fast_path_equals_reference_on_random_states() -> None:
     assert model._planar_evaluator is not None  # the case study takes the planar fast path
     x0 = bar_initial_state(model)
     rng = np.random.default_rng(100)
-    _compare(model, x0)
+    _assert_fast_equals_reference(model, x0)
     for k in range(N_STATES):
         scale = 0.3 if k % 2 else 3.0  # near the grasp, and anywhere
-        _compare(model, x0 + rng.normal(scale=scale, size=x0.size))
+        _assert_fast_equals_reference(model, x0 + rng.normal(scale=scale, size=x0.size))
 
 
 def test_bar_closure_and_classification_unchanged() -> None:
@@ -210,8 +210,8 @@ def test_planar_trees_fast_path_equals_reference() -> None:
     for _ in range(N_STATES):
         model, x = random_planar_tree_grasp(rng)
         assert model._planar_evaluator is not None
-        _compare(model, x)
-        _compare(model, x + rng.normal(scale=0.5, size=x.size))
+        _assert_fast_equals_reference(model, x)
+        _assert_fast_equals_reference(model, x + rng.normal(scale=0.5, size=x.size))
         seen_kinds |= {c.kind for c in model.contacts}
         seen_surfaces |= {c.surface.name for c in model.contacts}
         prismatic += any(j.kind == "prismatic" for j in model.hand.joints)
@@ -229,7 +229,7 @@ def test_planar_fast_path_per_surface_and_type(surface: Surface, kind: str) -> N
     rng = np.random.default_rng(102)
     for _ in range(5):
         model, x = random_grasp(rng, planar=True, surface=surface, kinds=[kind, kind, "point"])
-        _compare(model, x)
+        _assert_fast_equals_reference(model, x)
 
 
 def test_planar_fast_jacobians_match_finite_differences_on_mixed_trees() -> None:
@@ -300,7 +300,7 @@ def test_spatial_fast_path_equals_reference() -> None:
         kinds = [kinds_pool[int(rng.integers(3))] for _ in range(int(rng.integers(1, 4)))]
         model, x = random_grasp(rng, planar=False, surface=surface, kinds=kinds, shared=bool(k % 3))
         assert model._planar_evaluator is None
-        _compare(model, x)
+        _assert_fast_equals_reference(model, x)
 
 
 def test_spatial_sphere_beyond_the_pole_and_errors_match_reference() -> None:
@@ -309,7 +309,7 @@ def test_spatial_sphere_beyond_the_pole_and_errors_match_reference() -> None:
     model, x = random_grasp(rng, planar=False, surface=sphere, kinds=["point", "hard"])
     s = model.contact_slices[0]
     x[s.stop - 1] = 2.0  # latitude beyond pi/2: cos v < 0, the tangent flips
-    _compare(model, x)
+    _assert_fast_equals_reference(model, x)
     x[s.stop - 1] = math.pi / 2  # the pole: both paths reject it
     for fast in (True, False):
         with pytest.raises(SurfaceError, match="degenerate chart"):
