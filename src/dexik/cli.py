@@ -1,4 +1,4 @@
-"""The ``dexik`` command line: ``run``, ``compare``, ``inspect``, ``plot``, ``schema``.
+"""The ``dexik`` command line: ``run``, ``compare``, ``inspect``, ``plot``, ``schema``, ``bench``.
 
 Exit codes: 0 success; 1 the run failed (its results up to the failure are written); 2 bad
 configuration or arguments (one line naming file:line:column and key); 130 interrupted.
