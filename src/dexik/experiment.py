@@ -111,6 +111,8 @@ def compute_metrics(
         "steps": history.steps,
         "failures": history.failures,
         "failure": history.failure,
+        "fallback_steps": history.extra.get("fallback_steps", 0),
+        "fallback_examples": history.extra.get("fallback_examples", []),
         "statuses": status_counts,
         "timing": timing,
         "method": method,

@@ -150,6 +150,8 @@ class Recorder:
         self.step_t: list[float] = []
         self.build_t: list[float] = []
         self.solve_t: list[float] = []
+        self.fallback_steps = 0
+        self.fallback_examples: list[str] = []
 
     def sample(self, t: float, x: FloatArray) -> None:
         self.times.append(t)
@@ -165,6 +167,12 @@ class Recorder:
         self.solve_t.append(0.0 if out is None else out.result.solve_time)
         if out is not None:
             _record_step(out, self.res, self.gains, self.tasks, k)
+            if out.result.fallbacks:
+                self.fallback_steps += 1
+                if len(self.fallback_examples) < 5:
+                    self.fallback_examples.append(
+                        f"t = {self.times[k]:.6g}: {out.result.fallbacks}"
+                    )
         _pad(k + 1, self.res, self.gains, self.tasks)
 
     def columns(self) -> list[str]:
@@ -206,6 +214,10 @@ class Recorder:
             failures=sum(1 for s in self.statuses if s in ("failed", "interrupted")),
             method=method,
             backend=backend,
+            extra={
+                "fallback_steps": self.fallback_steps,
+                "fallback_examples": self.fallback_examples,
+            },
         )
 
 

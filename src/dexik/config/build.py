@@ -35,8 +35,10 @@ from dexik.kinematics.surface import (
     bar_face,
 )
 from dexik.simulate import Controller, Signal
+from dexik.solvers.fallback import CLIK_FALLBACKS, FallbackSolver, make_fallback
 from dexik.solvers.hqp import HqpSolver
 from dexik.solvers.nullspace import ClikSolver
+from dexik.solvers.qp_backends import resolve_backend
 from dexik.spatial import axis_angle_matrix, rot_x, rot_y, rot_z, rotation_log
 from dexik.tasks.activation import Constant, GainLaw, Threshold, build_gain
 from dexik.tasks.centering import CenteringTask
@@ -395,7 +397,7 @@ def build_task(t: dict[str, Any], trajectory: Trajectory) -> Task:
     return task
 
 
-def build_solver(
+def _build_primary(
     r: dict[str, Any], model: GraspModel, node: Node
 ) -> tuple[ClikSolver | HqpSolver, str, str]:
     if r["method"] == "clik":
@@ -430,6 +432,19 @@ def build_solver(
         key="backend",
     )
     return solver, "hqp", r["backend"]
+
+
+def build_solver(r: dict[str, Any], model: GraspModel, node: Node) -> tuple[Any, str, str]:
+    """The configured resolution, wrapped in a :class:`FallbackSolver` when ``fallback`` is set."""
+    solver, method, backend = _build_primary(r, model, node)
+    if not r["fallback"]:
+        return solver, method, backend
+    chain: list[tuple[str, Any]] = [(backend, solver)]
+    for k, name in enumerate(r["fallback"]):
+        if name not in CLIK_FALLBACKS:
+            _located(node["fallback"][k], partial(resolve_backend, name))
+        chain.append((name, make_fallback(name)))
+    return FallbackSolver(chain), method, backend
 
 
 # -- the whole file -------------------------------------------------------------------------------

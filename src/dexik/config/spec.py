@@ -441,6 +441,11 @@ TASK = Tagged(
 
 LEVEL = Mapping({"name": Str(min_len=1), "tasks": List(of=TASK, min_len=1)})
 
+_FALLBACK_DOC = (
+    "resolutions tried in turn when the main one fails: HQP backend names or clik-pinv / "
+    "clik-damped (equality tasks only; dropped inequalities are reported)"
+)
+
 RESOLUTION = Tagged(
     "method",
     {
@@ -454,6 +459,7 @@ RESOLUTION = Tagged(
                 "lambda_max": NUM(exclusive_min=0.0, default=1e-1),
                 "decentralized": Bool(default=False),
                 "weights": Dict(of=NUM(exclusive_min=0.0), default={}),
+                "fallback": List(of=Str(min_len=1), default=[], description=_FALLBACK_DOC),
             }
         ),
         "hqp": Mapping(
@@ -462,6 +468,7 @@ RESOLUTION = Tagged(
                 "regularization": Str(choices=["min-norm", "none"], default="min-norm"),
                 "damping": NUM(min=0.0, default=0.0),
                 "options": Dict(of=Raw(), default={}),
+                "fallback": List(of=Str(min_len=1), default=[], description=_FALLBACK_DOC),
             }
         ),
     },
