@@ -497,6 +497,14 @@ def gram_row_inverse(J: FloatArray) -> tuple[FloatArray, float, float] | None:
         Ginv = np.linalg.inv(G)
     except np.linalg.LinAlgError:
         return None
+    return _certified_row_inverse(Ginv, J, aa)
+
+
+def _certified_row_inverse(
+    Ginv: FloatArray, J: FloatArray, aa: float
+) -> tuple[FloatArray, float, float] | None:
+    """``(Ginv J, ||J||_F^2, tr Ginv)`` when the Gram inverse is certified well conditioned
+    (positive diagonal and ``||J||_F^2 tr(G^-1) <= GRAM_COND2_MAX``), else None."""
     diag = Ginv.diagonal().tolist()
     tr_inv = sum(diag)
     if not (min(diag) > 0.0 and aa * tr_inv <= GRAM_COND2_MAX):
@@ -545,11 +553,7 @@ def block_gram_row_inverse(
             Ginv.put(local[g], np.linalg.inv(Gb))
         except np.linalg.LinAlgError:
             return None
-    diag = Ginv.diagonal().tolist()
-    tr_inv = sum(diag)
-    if not (min(diag) > 0.0 and aa * tr_inv <= GRAM_COND2_MAX):
-        return None
-    return Ginv @ J, aa, tr_inv
+    return _certified_row_inverse(Ginv, J, aa)
 
 
 def gram_project_out(

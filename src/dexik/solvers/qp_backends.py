@@ -113,29 +113,23 @@ _DAQP_OPTIONS: dict[str, object] = {
     "iter_limit": 2000,
 }
 
+_DAQP_PRESET = BackendPreset(
+    NATIVE_DEFAULT,
+    "daqp-native",
+    _DAQP_OPTIONS,
+    null_reg=1e-6,
+    band=1e-11,
+    tolerance=1e-8,
+    polish=True,
+    install="daqp",
+)
+
 #: Presets of the backends we know (whether installed or not). Measured on random cascades
 #: (see ``tests/test_hqp.py``): with these settings each backend matches a tight reference.
 PRESETS: dict[str, BackendPreset] = {
-    NATIVE_DEFAULT: BackendPreset(
-        NATIVE_DEFAULT,
-        "daqp-native",
-        _DAQP_OPTIONS,
-        null_reg=1e-6,
-        band=1e-11,
-        tolerance=1e-8,
-        polish=True,
-        install="daqp",
-    ),
-    "daqp": BackendPreset(
-        "daqp",
-        "daqp",
-        _DAQP_OPTIONS,
-        null_reg=1e-6,
-        band=1e-11,
-        tolerance=1e-8,
-        polish=True,
-        install="daqp",
-    ),
+    NATIVE_DEFAULT: _DAQP_PRESET,
+    # the same settings through qpsolvers instead of DAQP's native API
+    "daqp": replace(_DAQP_PRESET, name="daqp", solver="daqp"),
     "quadprog": BackendPreset(
         "quadprog",
         "quadprog",
