@@ -88,6 +88,10 @@ resolution:
   method: clik
   inverse: pinv
   priority: augmented
+  # the projector of a fading task is blended by its gain law's shape k/scale: task b enters
+  # the projector of c continuously as its gain leaves 0 at d = 0.40 (with "binary" it switches
+  # on and off every few steps there, and dt = 10 ms and 1 ms disagree by 1.5e-2; see README)
+  activation: continuous
 
 simulation:
   dt: 0.001

@@ -23,10 +23,11 @@ def _run(
     duration: float = 44.0,
     inverse: str = "pinv",
     gain: float = 100.0,
+    activation: str = "binary",
 ) -> TimeHistory:
     model = bar_grasp()
     levels = bar_clik_levels(secondary=secondary, gain=gain)
-    controller = Controller(model, levels, ClikSolver(inverse, "augmented"))
+    controller = Controller(model, levels, ClikSolver(inverse, "augmented", activation=activation))
     return simulate(
         controller, bar_initial_state(model), duration=duration, dt=dt, signals=bar_signals()
     )
@@ -34,7 +35,14 @@ def _run(
 
 @pytest.fixture(scope="module")
 def runs() -> dict[str, TimeHistory]:
-    return {"without": _run(False), "with": _run(True)}
+    return {
+        "without": _run(False),
+        "with": _run(True),
+        "continuous": _run(True, activation="continuous"),  # configs/bar_clik_secondary.yaml
+    }
+
+
+WITH = ("with", "continuous")  # the runs with secondary tasks (binary, continuous activation)
 
 
 def test_runs_complete_and_keep_the_closure(runs: dict[str, TimeHistory]) -> None:
@@ -52,20 +60,24 @@ def test_main_task_is_unaffected_at_velocity_level(runs: dict[str, TimeHistory])
 def test_fig6_pose_error_same_with_and_without_secondary_tasks(
     runs: dict[str, TimeHistory],
 ) -> None:
-    a, b = runs["without"].residuals["pose_error"], runs["with"].residuals["pose_error"]
-    assert np.nanmax(a) < 1e-4 and np.nanmax(b) < 1e-4  # tracking error of the K = 100 loop
-    # in discrete time they differ by the integration error only: second order terms of Euler
-    assert np.nanmax(np.abs(a - b)) < 5e-5
+    a = runs["without"].residuals["pose_error"]
+    for key in WITH:
+        b = runs[key].residuals["pose_error"]
+        assert np.nanmax(a) < 1e-4 and np.nanmax(b) < 1e-4  # tracking error of the K = 100 loop
+        # in discrete time they differ by the integration error only: second order terms
+        assert np.nanmax(np.abs(a - b)) < 5e-5
 
 
 def test_fig7_joint_limit(runs: dict[str, TimeHistory]) -> None:
     assert runs["without"].signals["q3"].max() > math.pi / 2 + 0.2
-    assert runs["with"].signals["q3"].max() < math.pi / 2
+    for key in WITH:
+        assert runs[key].signals["q3"].max() < math.pi / 2
 
 
 def test_fig8_tip_distance(runs: dict[str, TimeHistory]) -> None:
     assert runs["without"].signals["d13"].min() < 0.0  # tips 1 and 3 cross
-    assert runs["with"].signals["d13"].min() > 0.3
+    for key in WITH:
+        assert runs[key].signals["d13"].min() > 0.3
 
 
 def test_fig9_contacts_stay_near_the_middle_with_secondary_tasks(
@@ -73,9 +85,28 @@ def test_fig9_contacts_stay_near_the_middle_with_secondary_tasks(
 ) -> None:
     spread = {k: np.max(np.abs(h.signals["xi3"] - 0.0)) for k, h in runs.items()}
     assert runs["without"].signals["xi3"].min() < -0.3  # contact 3 slides far along the bar
-    final = runs["with"]
-    assert abs(final.signals["xi1"][-1]) < 0.3 and abs(final.signals["xi3"][-1]) < 0.3
-    assert spread["with"] <= 0.6 + 1e-12
+    for key in WITH:
+        final = runs[key]
+        assert abs(final.signals["xi1"][-1]) < 0.3 and abs(final.signals["xi3"][-1]) < 0.3
+        assert spread[key] <= 0.6 + 1e-12
+
+
+def test_continuous_activation_converges_in_dt() -> None:
+    """With the blended projectors the signals converge to first order in dt (the Euler error
+    alone): 10 ms and 2.5 ms agree to about three decimals over the whole 44 s, and halving the
+    step from 10 ms roughly halves the difference to 2.5 ms. (With binary activation task b
+    chatters at d = 0.40 and the difference does not shrink: benchmarks/dt_convergence.py.)"""
+    fine = _run(True, dt=0.0025, activation="continuous")
+    diffs = {}
+    for dt in (0.01, 0.005):
+        coarse = _run(True, dt=dt, activation="continuous")
+        step = round(dt / 0.0025)
+        diffs[dt] = max(
+            float(np.max(np.abs(fine.signals[s][::step] - coarse.signals[s])))
+            for s in ("q3", "d13", "xi1", "xi3")
+        )
+    assert diffs[0.01] < 2.5e-3
+    assert 0.25 * diffs[0.01] < diffs[0.005] < 0.6 * diffs[0.01]
 
 
 def test_integration_error_shrinks_with_dt() -> None:

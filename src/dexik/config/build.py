@@ -410,15 +410,20 @@ def _build_primary(
                     key=unknown[0],
                 )
             weights = np.array([r["weights"].get(v, 1.0) for v in model.variable_names])
-        clik = ClikSolver(
-            r["inverse"],
-            r["priority"],
-            weights=weights,
-            damping=r["damping"],
-            damping_mode=r["damping_mode"],
-            epsilon=r["epsilon"],
-            lambda_max=r["lambda_max"],
-            decentralized=r["decentralized"],
+        clik = _located(
+            node,
+            lambda: ClikSolver(
+                r["inverse"],
+                r["priority"],
+                weights=weights,
+                damping=r["damping"],
+                damping_mode=r["damping_mode"],
+                epsilon=r["epsilon"],
+                lambda_max=r["lambda_max"],
+                decentralized=r["decentralized"],
+                activation=r["activation"],
+            ),
+            key="activation",
         )
         return clik, "clik", f"{r['inverse']}/{r['priority']}"
     solver: HqpSolver = _located(

@@ -25,7 +25,7 @@ from dexik.config.schema import (
     Vector,
 )
 from dexik.kinematics.contact import CONTACT_TYPES
-from dexik.solvers.nullspace import DAMPING_MODES, INVERSES, PRIORITIES
+from dexik.solvers.nullspace import ACTIVATIONS, DAMPING_MODES, INVERSES, PRIORITIES
 from dexik.trajectory import TIME_LAWS
 
 NUM = Number
@@ -458,6 +458,15 @@ RESOLUTION = Tagged(
                 "epsilon": NUM(exclusive_min=0.0, default=1e-2),
                 "lambda_max": NUM(exclusive_min=0.0, default=1e-1),
                 "decentralized": Bool(default=False),
+                "activation": Str(
+                    choices=list(ACTIVATIONS),
+                    default="binary",
+                    description=(
+                        "binary: a task enters the projectors of the tasks below it when its "
+                        "gain leaves 0 (eq. 13); continuous: its projector is blended by its "
+                        "gain law's shape k/scale (priority augmented only)"
+                    ),
+                ),
                 "weights": Dict(of=NUM(exclusive_min=0.0), default={}),
                 "fallback": List(of=Str(min_len=1), default=[], description=_FALLBACK_DOC),
             }

@@ -53,13 +53,14 @@ import numpy as np
 import scipy.linalg
 from numpy.typing import ArrayLike, NDArray
 
-from dexik.exceptions import NumericalError, TaskError
+from dexik.exceptions import NumericalError, SolverError, TaskError
 
 __all__ = [
     "GRAM_COND2_MAX",
     "adaptive_damped_pinv",
     "adaptive_damping",
     "augmented_coefficients",
+    "blended_coefficients",
     "block_gram_row_inverse",
     "damped_pinv",
     "damped_pinv_from_svd",
@@ -738,5 +739,106 @@ def augmented_coefficients(
                 return None
         elif m > 2 or not (det > cut * frob2 * tr and tr * tr <= GRAM_COND2_MAX * det):
             return None
+        start = end
+    return coef, ranks
+
+
+def blended_coefficients(
+    H: Sequence[Sequence[float]],
+    G: Sequence[Sequence[float]],
+    v: Sequence[float],
+    sizes: Sequence[int],
+    alphas: Sequence[float],
+    *,
+    rcond: float = DEFAULT_RCOND,
+) -> tuple[list[float], list[int]] | None:
+    """:func:`augmented_coefficients` with continuously activated projectors: ``(c, ranks)``.
+
+    Same inputs, plus ``alphas`` (one activation ``a_k`` in [0, 1] per lower level; the last
+    level's is not used). The projector below level k is blended,
+
+        Nb_1 = N_1,    Nb_1..k = Nb_1..k-1 - a_k P_k,    P_k = proj(rows of A_k Nb_1..k-1),
+
+    ``proj`` the orthogonal projector onto the row space, and the velocity's tail is
+    ``c^T M = sum_{k>=2} Nb_1..k-1 A_k^+ v_k``. With every ``a_k = 1`` this is eq. (13)
+    (``Nb = N``, the exact augmented projectors); ``a_k = 0`` leaves the projector as if the
+    level were absent, so a task that fades in (its activation rising from 0) changes the
+    projectors of the tasks below it continuously. ``Nb`` still annihilates the main task
+    (every ``P_k`` lies in the range of ``N_1``) but is not idempotent for ``0 < a_k < 1``: the
+    lower tasks then partly act on the directions of the fading one.
+
+    Every vector is kept as its coefficient row ``z`` over the rows of ``M`` (``u = z M``); inner
+    products come from ``H``: ``<z M, y M> = z H y^T``. Per level the projected rows
+    ``A_k Nb = P M`` (``P_r = e_r - sum_i a_i (q_i[r] / d_i) z_i`` over the basis of the levels
+    above, ``q_i = H z_i^T``) are orthogonalized among themselves (Gram–Schmidt) and appended with
+    their level's ``a_k``. The guards are those of :func:`augmented_coefficients` (well
+    conditioned ``A_k``; one or two rows per level above the last, each pivot at least
+    ``||A_k row||² / GRAM_COND2_MAX``, the smallest singular value of ``A_k Nb`` surely above the
+    SVD's cutoff); ``None`` otherwise (the caller then updates dense projectors).
+    """
+    n_rows = len(v)
+    if len(alphas) != len(sizes):
+        raise SolverError(f"{len(alphas)} activations for {len(sizes)} levels")
+    coef = [0.0] * n_rows
+    ranks: list[int] = []
+    # (z, q = H z^T, d = z H z^T, a): the blended projector is N_1 - sum a z^T z M / d
+    basis: list[tuple[list[float], list[float], float, float]] = []
+    cut = 4.0 * rcond * rcond
+    delta = 1.0 / GRAM_COND2_MAX
+    last = len(sizes) - 1
+    start = 0
+    for k, m in enumerate(sizes):
+        end = start + m
+        sol = small_spd_solve(G, v, start, end)
+        if sol is None:
+            return None
+        w, frob2 = sol
+        ranks.append(m)
+        # the projected rows P_r (coefficients) and H P_r^T
+        projected: list[tuple[list[float], list[float]]] = []
+        for r in range(start, end):
+            P = [0.0] * n_rows
+            P[r] = 1.0
+            q = list(H[r])
+            for z, qz, d, a in basis:
+                f = a * qz[r] / d
+                if f != 0.0:
+                    for j in range(n_rows):
+                        P[j] -= f * z[j]
+                        q[j] -= f * qz[j]
+            projected.append((P, q))
+            w_r = w[r - start]
+            for j in range(n_rows):
+                coef[j] += w_r * P[j]
+        if k == last:
+            break
+        a_k = float(alphas[k])
+        if not 0.0 <= a_k <= 1.0:
+            raise SolverError(f"activation {a_k!r} of level {k} is not in [0, 1]")
+        # Gram–Schmidt of the projected rows (H inner product), appended with activation a_k
+        mine: list[tuple[list[float], list[float], float]] = []
+        tr = 0.0
+        det = 1.0
+        for i, (P, q) in enumerate(projected):
+            r = start + i
+            tr += sum(P[j] * q[j] for j in range(n_rows))  # ||row of A_k Nb||²
+            z, qz = list(P), list(q)
+            for zj, qj, dj in mine:
+                f = sum(P[s] * qj[s] for s in range(n_rows)) / dj
+                for s in range(n_rows):
+                    z[s] -= f * zj[s]
+                    qz[s] -= f * qj[s]
+            d = sum(z[s] * qz[s] for s in range(n_rows))
+            if not (d > 0.0 and d >= delta * G[r][r]):
+                return None
+            det *= d
+            mine.append((z, qz, d))
+        if m == 1:
+            if not det > cut * frob2:
+                return None
+        elif m > 2 or not (det > cut * frob2 * tr and tr * tr <= GRAM_COND2_MAX * det):
+            return None
+        if a_k > 0.0:
+            basis.extend((z, qz, d, a_k) for z, qz, d in mine)
         start = end
     return coef, ranks

@@ -104,7 +104,7 @@ from dexik.solvers.linalg import _GRAM_HUGE, _GRAM_TINY
 from dexik.solvers.result import LevelReport, StepResult
 from dexik.tasks.rows import LevelRows, TaskRows, stack_levels
 
-__all__ = ["DAMPING_MODES", "INVERSES", "PRIORITIES", "ClikSolver", "solve_clik"]
+__all__ = ["ACTIVATIONS", "DAMPING_MODES", "INVERSES", "PRIORITIES", "ClikSolver", "solve_clik"]
 
 logger = logging.getLogger(__name__)
 
@@ -114,6 +114,7 @@ IntArray = NDArray[np.intp]
 INVERSES: tuple[str, ...] = ("pinv", "damped", "transpose")
 PRIORITIES: tuple[str, ...] = ("augmented", "successive", "recursive")
 DAMPING_MODES: tuple[str, ...] = ("fixed", "adaptive")
+ACTIVATIONS: tuple[str, ...] = ("binary", "continuous")
 
 
 def _check_name(kind: str, value: str, allowed: tuple[str, ...]) -> str:
@@ -132,6 +133,7 @@ class _Level:
     feedback: FloatArray  # scaled feedback only (transpose scheme)
     A: FloatArray  # J in the metric coordinates y = L^T xdot (J itself without weights)
     blocks: tuple[tuple[IntArray, IntArray], ...] | None = None
+    alpha: float = 1.0  # projector activation (1 unless activation="continuous")
 
 
 @dataclass
@@ -207,6 +209,14 @@ def _block_plan(blocks: Blocks, shape: tuple[int, int]) -> _BlockPlan | None:
     )
 
 
+def _blend(N: FloatArray, N_next: FloatArray, alpha: float) -> FloatArray:
+    """``N - a (N - N_next)``: the continuously activated projector update (``N_next`` for
+    ``a = 1``, ``N`` for ``a = 0``)."""
+    if alpha == 1.0:
+        return N_next
+    return N + alpha * (N_next - N)
+
+
 class ClikSolver:
     """Prioritized CLIK resolution of a stack of :class:`~dexik.tasks.rows.LevelRows`.
 
@@ -222,6 +232,15 @@ class ClikSolver:
       ``"relaxed"``) when ``|r_i| > tol * max(1, ||v_k||_inf)``.
     - ``fast``: use the fast path where it applies (see the module docstring); ``False`` forces
       the SVD-based reference path.
+    - ``activation``: ``"binary"`` (the paper: a task is in the projectors of the tasks below it
+      while active, gain > 0) or ``"continuous"`` (``priority="augmented"`` only): a level's
+      projector update is scaled by its activation ``a`` (the smallest ``TaskRows.activation`` of
+      its active tasks, i.e. its gain law's shape), ``N_1..k = N_1..k-1 - a P_k`` with ``P_k``
+      the projector onto the rows of ``J_k N_1..k-1`` (see
+      :func:`dexik.solvers.linalg.blended_coefficients`), so the lower tasks see a task fade in
+      rather than appear: no jump of the projector when its gain leaves 0, hence no chattering
+      of the activation at the threshold. The main level is never blended; ``a = 1`` everywhere
+      gives eq. (13) exactly.
 
     :meth:`solve` never mutates the rows it is given. ``StepResult.info`` holds ``inverse``,
     ``priority``, ``decentralized`` (whether the per-block form was used), and per solved level
@@ -244,9 +263,17 @@ class ClikSolver:
         decentralized: bool = False,
         tol: float = 1e-9,
         fast: bool = True,
+        activation: str = "binary",
     ) -> None:
         self.inverse = _check_name("inverse", inverse, INVERSES)
         self.priority = _check_name("priority", priority, PRIORITIES)
+        self.activation = _check_name("activation", activation, ACTIVATIONS)
+        if self.activation == "continuous" and self.priority != "augmented":
+            raise SolverError(
+                f"activation 'continuous' blends the augmented projectors (eq. 13) and needs "
+                f"priority 'augmented', got {self.priority!r}; allowed with "
+                f"{self.priority!r}: 'binary'"
+            )
         self.damping_mode = _check_name("damping_mode", damping_mode, DAMPING_MODES)
         if self.inverse == "transpose" and self.priority == "recursive":
             raise SolverError(
@@ -369,6 +396,8 @@ class ClikSolver:
         J_parts: list[FloatArray] = []
         t_parts: list[FloatArray] = []
         solved: list[_Solved] = []
+        alphas: list[float] = []  # projector activation per solved level
+        continuous = self.activation == "continuous"
         inactive: list[str] = []
         row = 0
         for index, level in enumerate(levels):
@@ -398,6 +427,13 @@ class ClikSolver:
                     return None  # the per-block (decentralized) form: the reference's
                 start = row
                 row += J.shape[0]
+                if continuous and solved:
+                    a = t.activation
+                    if not 0.0 <= a <= 1.0:
+                        return None  # the reference raises
+                    alphas.append(a)
+                else:
+                    alphas.append(1.0)
                 solved.append((index, (t.name,), start, row, t.blocks))
                 continue
             active: list[TaskRows] = []
@@ -430,6 +466,13 @@ class ClikSolver:
                     t_parts.append(w * t.target)
                 row += t.J.shape[0]
             blocks = active[0].blocks if len(active) == 1 else None
+            if continuous and solved:
+                a = min(t.activation for t in active)
+                if not 0.0 <= a <= 1.0:
+                    return None
+                alphas.append(a)
+            else:
+                alphas.append(1.0)
             solved.append((index, tuple(t.name for t in active), start, row, blocks))
         if not solved:
             return None
@@ -441,7 +484,7 @@ class ClikSolver:
             return None
         t_built = clock()
 
-        ranks, y = self._augmented_fast(J_all, t_all, solved, n)
+        ranks, y = self._augmented_fast(J_all, t_all, solved, n, alphas)
         if not math.isfinite(float(np.vdot(y, y))) and not np.all(np.isfinite(y)):
             return None  # the reference raises the NumericalError
         t_solved = clock()
@@ -508,9 +551,11 @@ class ClikSolver:
         t_all: FloatArray,
         solved: list[_Solved],
         n: int,
+        alphas: list[float],
     ) -> tuple[list[int], FloatArray]:
         """Eq. (13): the main level by the (block) Gram kernels, the levels below it by
-        :func:`~dexik.solvers.linalg.augmented_coefficients`; where a kernel declines, the
+        :func:`~dexik.solvers.linalg.augmented_coefficients` (blended projectors:
+        :func:`~dexik.solvers.linalg.blended_coefficients`); where a kernel declines, the
         dense projector updates, and per level the reference's SVD code."""
         m0 = solved[0][3]  # the main level is rows 0..m0-1
         A1 = J_all[:m0]
@@ -553,13 +598,24 @@ class ClikSolver:
             assert N1 is not None  # asked for (want_n)
             M = A_low @ N1
         sizes = [end - start for _, _, start, end, _ in solved[1:]]
-        res = linalg.augmented_coefficients(
-            (M @ M.T).tolist(),
-            C[:, m0:].tolist(),
-            t_all[m0:].tolist(),
-            sizes,
-            rcond=self.rcond,
-        )
+        blended = any(a != 1.0 for a in alphas[1:-1])
+        if blended:
+            res = linalg.blended_coefficients(
+                (M @ M.T).tolist(),
+                C[:, m0:].tolist(),
+                t_all[m0:].tolist(),
+                sizes,
+                alphas[1:],
+                rcond=self.rcond,
+            )
+        else:
+            res = linalg.augmented_coefficients(
+                (M @ M.T).tolist(),
+                C[:, m0:].tolist(),
+                t_all[m0:].tolist(),
+                sizes,
+                rcond=self.rcond,
+            )
         if res is not None:
             coef, ranks_low = res
             y += np.array(coef) @ M
@@ -567,7 +623,7 @@ class ClikSolver:
         if N1 is None:
             assert Y1 is not None
             N1 = self._identity(n) - A1.T @ Y1  # I - J_1^+ J_1
-        return ranks + self._augmented_dense(J_all, t_all, solved, y, N1, n), y
+        return ranks + self._augmented_dense(J_all, t_all, solved, y, N1, n, alphas), y
 
     def _augmented_dense(
         self,
@@ -577,9 +633,11 @@ class ClikSolver:
         y: FloatArray,
         N: FloatArray,
         n: int,
+        alphas: list[float],
     ) -> list[int]:
         """Levels 2.. of eq. (13) with dense projector updates (adds into ``y``, returns the
-        ranks): the Gram kernels where they apply, else the reference's SVD code."""
+        ranks): the Gram kernels where they apply, else the reference's SVD code. A level with
+        activation ``a < 1`` blends its update, ``N <- N + a (N_next - N)``."""
         ranks: list[int] = []
         rcond2 = self.rcond * self.rcond
         last = len(solved) - 1
@@ -599,10 +657,11 @@ class ClikSolver:
                     ranks.append(1)
                     if want_n:
                         bb = float(np.vdot(B, B))
+                        a_k = alphas[k]
                         if bb > _GRAM_TINY and 4.0 * rcond2 * aa < bb:
-                            N = N - (B.T * (1.0 / bb)) @ B
+                            N = N - (B.T * (a_k / bb)) @ B
                         else:
-                            N = self._project_out(N, A, n)
+                            N = _blend(N, self._project_out(N, A, n), a_k)
                     continue
             inv = linalg.gram_row_inverse(A)
             if inv is None:  # not surely well conditioned: the reference's SVD
@@ -610,14 +669,16 @@ class ClikSolver:
                 ranks.append(info.rank)
                 y += N @ term
                 if want_n:
-                    N = self._project_out(N, A, n)
+                    N = _blend(N, self._project_out(N, A, n), alphas[k])
                 continue
             Y, frob2, _ = inv
             ranks.append(end - start)
             y += N @ (v @ Y)
             if want_n:
                 N_next = linalg.gram_project_out(N, A, frob2, rcond=self.rcond)
-                N = N_next if N_next is not None else self._project_out(N, A, n)
+                if N_next is None:
+                    N_next = self._project_out(N, A, n)
+                N = _blend(N, N_next, alphas[k])
         return ranks
 
     def _cached_plan(self, blocks: Blocks, shape: tuple[int, int]) -> _BlockPlan | None:
@@ -682,8 +743,20 @@ class ClikSolver:
             blocks = None
             if self.decentralized and not prepared:
                 blocks = self._main_blocks(active, A)
-            prepared.append(_Level(index, J, target, feedback, A, blocks))
+            alpha = self._level_alpha(active) if prepared else 1.0
+            prepared.append(_Level(index, J, target, feedback, A, blocks, alpha))
         return prepared, inactive
+
+    def _level_alpha(self, active: Sequence[TaskRows]) -> float:
+        """The projector activation of a level below the main one (1 unless continuous)."""
+        if self.activation != "continuous":
+            return 1.0
+        alpha = min(float(t.activation) for t in active)
+        if not 0.0 <= alpha <= 1.0:  # NaN included
+            raise TaskError(
+                f"tasks {[t.name for t in active]}: activation {alpha!r} is not in [0, 1]"
+            )
+        return alpha
 
     def _main_blocks(
         self, active: list[TaskRows], A: FloatArray
@@ -851,7 +924,8 @@ class ClikSolver:
                 term, _, info = self._primary(lvl.A, lvl.target, lvl.feedback, want_n=False)
                 y += N @ term if N is not None else term
                 if k < last:
-                    N = self._project_out(N, lvl.A, n)
+                    base = N if N is not None else self._identity(n)
+                    N = _blend(base, self._project_out(N, lvl.A, n), lvl.alpha)
             terms.append(info)
         return y
 

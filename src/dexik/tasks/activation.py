@@ -116,6 +116,15 @@ class GainLaw(ABC):
         """True where the gain is positive (the task takes part in the projectors, eq. (13))."""
         return self(u) > 0.0
 
+    def activation(self, u: float) -> float:
+        """The law's shape ``f(u) = k(u) / scale`` in [0, 1] (1 where ``scale`` is 0): how far
+        the task has faded in, for the continuous activation of the projectors
+        (:class:`~dexik.solvers.nullspace.ClikSolver` ``activation="continuous"``)."""
+        k = self(u)
+        if self.scale <= 0.0:
+            return 1.0
+        return min(1.0, max(0.0, k / self.scale))
+
     def _check_scale(self) -> None:
         scale = _number(self.scale, f"{type(self).__name__}.scale")
         if scale < 0.0:

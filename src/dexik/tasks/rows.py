@@ -11,7 +11,10 @@ system (the hand's joints followed by the contact variables, the paper's ``[q; e
 task is inactive and its Jacobian takes no part in the projectors of lower tasks, see eq. (13) of
 the paper). ``blocks`` optionally splits an equality into independent sub-problems
 ``(row indices, column indices)`` (one per extended finger for the object-pose task): the paper's
-decentralized per-finger CLIK loops solve each block alone. ``weight`` scales the rows of a
+decentralized per-finger CLIK loops solve each block alone. ``activation`` in [0, 1] says how
+far a fading task has come in (its gain law's shape ``k / scale``; 1 for a constant gain or an
+on threshold): the CLIK's ``activation="continuous"`` blends the task's projector by it.
+``weight`` scales the rows of a
 task inside its priority level (weighted least squares within a level; strict priorities between
 levels).
 
@@ -55,6 +58,7 @@ class TaskRows:
     error: FloatArray | None = None
     info: dict[str, float] = field(default_factory=dict)
     blocks: tuple[tuple[NDArray[np.intp], NDArray[np.intp]], ...] | None = None
+    activation: float = 1.0
 
     def __post_init__(self) -> None:
         J = self.J
@@ -81,6 +85,8 @@ class TaskRows:
             )
         if not (np.isfinite(self.weight) and self.weight > 0):
             raise TaskError(f"task {self.name!r}: weight {self.weight} must be finite and > 0")
+        if not 0.0 <= self.activation <= 1.0:
+            raise TaskError(f"task {self.name!r}: activation {self.activation!r} must be in [0, 1]")
 
     @classmethod
     def trusted(
@@ -100,6 +106,7 @@ class TaskRows:
         info: dict[str, float] | None = None,
         blocks: tuple[tuple[NDArray[np.intp], NDArray[np.intp]], ...] | None = None,
         target: FloatArray | None = None,
+        activation: float = 1.0,
     ) -> TaskRows:
         """Rows built by library code, **without** the validation of ``__post_init__``.
 
@@ -124,6 +131,7 @@ class TaskRows:
             "error": error,
             "info": {} if info is None else info,
             "blocks": blocks,
+            "activation": activation,
         }
         if target is not None:
             target.flags.writeable = False

@@ -168,8 +168,10 @@ class FunctionTask(Task):
                 on = self.threshold.next_active(self._threshold_state.active, v)
             k = k if on else 0.0
             active = on
+            activation = 1.0 if on else 0.0
         else:
             active = k > 0.0
+            activation = self.gain.activation(v) if active else 0.0
         feedback = k * e
         weight = self.weight
         if not 0.0 < weight < math.inf:  # what TaskRows(...) would check
@@ -192,6 +194,7 @@ class FunctionTask(Task):
             error=e,
             info={"value": _scalar(g), "gain_variable": v},
             target=feedback,
+            activation=activation,
         )
 
     def signals(self, ctx: TaskContext) -> dict[str, float]:
