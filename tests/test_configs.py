@@ -117,11 +117,14 @@ def test_run_writes_results_and_plot_rereads_them(
     )
     assert code == 0
     metrics = json.loads((out / "metrics.json").read_text())
-    for key in ("signals", "pose_error", "steps", "failures", "timing", "method", "backend"):
+    for key in ("signals", "pose_error", "steps", "failures", "method", "backend"):
         assert key in metrics
+    assert "timing" not in metrics  # outputs.timing: separate (the default)
+    timing = json.loads((out / "timing.json").read_text())
+    assert set(timing) == {"step_median_us", "step_p95_us", "total_s"}
+    assert timing["step_median_us"] > 0 and timing["total_s"] > 0
     assert set(metrics["signals"]) == {"q3", "d13", "xi1", "xi3"}
     assert set(metrics["signals"]["q3"]) == {"min", "max", "final", "t_at_min", "t_at_max"}
-    assert set(metrics["timing"]) == {"step_median_us", "step_p95_us", "total_s"}
     assert metrics["steps"] == 201 and metrics["method"] == "clik"
     resolved = (out / "config.resolved.yaml").read_text()
     assert "dt: 0.01" in resolved
@@ -236,3 +239,26 @@ def test_a_failure_mid_run_keeps_the_time_series_up_to_it(tmp_path: Path, monkey
     metrics = json.loads((out / "metrics.json").read_text())
     assert "interrupted" in metrics["failure"] and metrics["failures"] == 1
     assert not list(out.glob("*.partial"))
+
+
+@pytest.mark.parametrize("config", ["bar_clik_secondary.yaml", "bar_hqp.yaml"])
+def test_two_runs_write_byte_identical_results(tmp_path: Path, config: str) -> None:
+    """Nothing but the wall-clock figures depends on the run: timeseries.csv, metrics.json and
+    config.resolved.yaml are byte-identical between two runs; timing.json holds the timings.
+    With outputs.timing: inline the timings are in metrics.json too."""
+    outs = []
+    for k in range(2):
+        out = tmp_path / f"run{k}"
+        args = ["run", str(ROOT / "configs" / config), "--out", str(out), "--no-figures"]
+        args += ["--set", "simulation.dt=0.01", "--set", "simulation.duration=1.5"]
+        assert main(args) == 0
+        outs.append(out)
+    for name in ("timeseries.csv", "metrics.json", "config.resolved.yaml"):
+        assert (outs[0] / name).read_bytes() == (outs[1] / name).read_bytes(), name
+    assert (outs[0] / "timing.json").exists()
+    out = tmp_path / "inline"
+    args = ["run", str(ROOT / "configs" / config), "--out", str(out), "--no-figures"]
+    args += ["--set", "simulation.duration=0.2", "--set", "outputs.timing=inline"]
+    assert main(args) == 0
+    inline = json.loads((out / "metrics.json").read_text())
+    assert set(inline["timing"]) == {"step_median_us", "step_p95_us", "total_s"}

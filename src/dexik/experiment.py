@@ -11,8 +11,12 @@ Files written by :func:`run_experiment` into ``out_dir``:
   fails, so that a failure at step k leaves a valid time series up to k;
 - ``metrics.json``: ``signals`` (per signal ``min``, ``max``, ``final``, ``t_at_min``, ``t_at_max``),
   ``pose_error`` (``max``, ``mean``, ``final``), ``residuals`` (max per level), ``steps``,
-  ``failures``, ``failure`` (the reason, or null), ``timing`` (``step_median_us``, ``step_p95_us``,
-  ``total_s``), ``method``, ``backend``;
+  ``failures``, ``failure`` (the reason, or null), ``fallback_steps``, ``statuses``, ``method``,
+  ``backend``, ``name``, ``dt``, ``duration``: a deterministic function of the configuration, so
+  two runs of one configuration write byte-identical files (as they do ``timeseries.csv``);
+- ``timing.json``: the wall-clock figures, ``step_median_us``, ``step_p95_us``, ``total_s``
+  (also under ``timing`` in ``metrics.json`` with ``outputs.timing: inline``; the metrics dict
+  :func:`run_experiment` returns always has them under ``timing``);
 - the figures (``plots.plot_run``), unless disabled.
 """
 
@@ -59,6 +63,7 @@ class Experiment:
     source: str | None = None
     figures: bool = True
     gif: bool = True
+    timing: str = "separate"  # or "inline": timings also in metrics.json
     gain_laws: dict[str, Any] = field(default_factory=dict)
 
 
@@ -203,7 +208,11 @@ def run_experiment(
     metrics["dt"] = exp.dt
     metrics["duration"] = exp.duration
     if out is not None:
-        write_json(out / "metrics.json", metrics)
+        if exp.timing == "inline":
+            write_json(out / "metrics.json", metrics)
+        else:
+            write_json(out / "metrics.json", {k: v for k, v in metrics.items() if k != "timing"})
+        write_json(out / "timing.json", metrics["timing"])
         if exp.figures if figures is None else figures:
             try:
                 import dexik.plots as plots

@@ -544,6 +544,7 @@ def build_experiment(
         source=source,
         figures=data["outputs"]["figures"] if figures is None else figures,
         gif=data["outputs"]["gif"],
+        timing=data["outputs"]["timing"],
         gain_laws=gain_laws,
     )
 

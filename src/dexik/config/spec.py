@@ -491,7 +491,22 @@ SIMULATION = Mapping(
     }
 )
 
-OUTPUTS = Mapping({"figures": Bool(default=True), "gif": Bool(default=True)}, default={})
+OUTPUTS = Mapping(
+    {
+        "figures": Bool(default=True),
+        "gif": Bool(default=True),
+        "timing": Str(
+            choices=["separate", "inline"],
+            default="separate",
+            description=(
+                "separate: wall-clock timings go to timing.json only, so that two runs of one "
+                "config write byte-identical metrics.json; inline: also under 'timing' in "
+                "metrics.json"
+            ),
+        ),
+    },
+    default={},
+)
 
 CONFIG = Mapping(
     {
