@@ -229,6 +229,23 @@ def _report(level: _Level, x: FloatArray, tol: float) -> LevelReport:
     )
 
 
+def _unit_residual(level: _Level, x: FloatArray) -> float:
+    """The level's residual with every row scaled to unit norm (DAQP's hierarchical objective):
+    equality residuals and inequality violations divided by their row's norm."""
+    total = 0.0
+    if level.A.shape[0]:
+        norms = np.linalg.norm(level.A, axis=1)
+        r = (level.A @ x - level.b) / np.where(norms > 0.0, norms, 1.0)
+        total += float(r @ r)
+    if level.C.shape[0]:
+        cx = level.C @ x
+        w = np.maximum(0.0, np.maximum(level.l - cx, cx - level.u))
+        norms = np.linalg.norm(level.C, axis=1)
+        w = w / np.where(norms > 0.0, norms, 1.0)
+        total += float(w @ w)
+    return float(np.sqrt(total))
+
+
 class _Frozen:
     """Frozen inequality rows of the levels already solved: ``lo <= G x <= hi``.
 
@@ -359,6 +376,7 @@ class HqpSolver:
         self.rank_tol = float(rank_tol)
         self.unconstrained_first = bool(unconstrained_first)
         self._last_shortcuts = 0
+        self._reference: HqpSolver | None = None  # the cascade certifying daqp-hierarchical
 
     def __repr__(self) -> str:
         return (
@@ -401,6 +419,8 @@ class HqpSolver:
         tol = self.preset.tolerance
         reports = [_report(d, x, tol) for d in data]
         status = "relaxed" if any(r.relaxed_rows for r in reports) else "ok"
+        if status == "relaxed" and self.preset.solver == "daqp-hierarchical":
+            self._certify_relaxed(data, n, x)
         total = time.perf_counter() - t_start
         return StepResult(
             velocity=x,
@@ -412,6 +432,29 @@ class HqpSolver:
             solve_time=solve_time,
             info=info,
         )
+
+    def _certify_relaxed(self, data: list[_Level], n: int, x: FloatArray) -> None:
+        """DAQP's hierarchical mode reports only an exit flag: when its answer leaves rows unmet,
+        re-solve by the cascade on the native default and compare them level by level in the
+        mode's own objective (the violations of unit-norm rows, :func:`_unit_residual`). The
+        cascade's point is feasible for that lexicographic problem, so an optimum is never worse
+        than it at the first level where they differ: a level worse by more than the mode's
+        accuracy (~1e-6, benchmarks/RESULTS.md), the levels above equal, is a false success,
+        :class:`SolverError` naming the level and both residuals."""
+        if self._reference is None:
+            self._reference = HqpSolver("default")
+        x_ref = self._reference._cascade(data, n)[0]
+        band = max(1e-4, 100.0 * self.preset.tolerance)
+        for k, d in enumerate(data):
+            ours, ref = _unit_residual(d, x), _unit_residual(d, x_ref)
+            if ours > ref + band * (1.0 + ref):
+                raise SolverError(
+                    f"backend 'daqp-hierarchical' gave a false success at level {k} "
+                    f"({d.name!r}): unit-row residual {ours:.3g}, the cascade's point reaches "
+                    f"{ref:.3g} with the levels above met as well"
+                )
+            if ours < ref - band * (1.0 + ref):
+                return  # better than the cascade's point here: the levels below do not matter
 
     # ----------------------------------------------------------------------------------------
     def _qp(self, qp: LevelQP) -> QPAnswer:
