@@ -32,6 +32,8 @@ def test_configs_exist() -> None:
 
 @pytest.mark.parametrize("path", CONFIGS, ids=lambda p: p.name)
 def test_every_config_runs_a_shortened_horizon(path: Path, tmp_path: Path) -> None:
+    if "package://allegro_hand_description" in path.read_text():
+        pytest.importorskip("example_robot_data", reason="the [peers] extra ships the Allegro URDF")
     exp = load_experiment(path, overrides=[f"simulation.duration={20 * _dt(path)}"], figures=False)
     history, metrics = run_experiment(exp, tmp_path)
     assert history.failure is None and metrics["failures"] == 0

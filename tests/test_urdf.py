@@ -168,7 +168,8 @@ def test_mimic_rejected_or_independent(tmp_path: Path) -> None:
     )
     path = _urdf(tmp_path, mimic)
     with pytest.raises(ModelError, match=r"robot\.urdf:\d+: joint 'j3' mimics joint 'j1'"):
-        load_urdf(path, fingertips=["c"])
+        load_urdf(path, fingertips=["c"], mimic="error")
+    assert load_urdf(path, fingertips=["c"]).joint_names == ["j1", "j2"]  # default: linear map
     hand = load_urdf(path, fingertips=["c"], mimic="independent")
     assert hand.joint_names == ["j1", "j2", "j3"]
     assert parse_urdf(path).joints[-1].mimic == ("j1", 2.0, 0.1)
@@ -263,10 +264,13 @@ def test_poses_and_jacobians_match_pinocchio(relpath: str, links: list[str], mim
             np.testing.assert_allclose(hand.frame_jacobian(frame, kin), J_pin, atol=1e-10, rtol=0)
 
 
-def test_panda_mimic_is_rejected_by_default() -> None:
+def test_panda_mimic_is_a_linear_map_by_default_or_rejected_on_request() -> None:
     path = _robots() / "panda_description/urdf/panda.urdf"
     with pytest.raises(ModelError, match=r"panda\.urdf:\d+: joint 'panda_finger_joint2' mimics"):
-        load_urdf(path, fingertips=["panda_hand_tcp"])
+        load_urdf(path, fingertips=["panda_hand_tcp"], mimic="error")
+    hand = load_urdf(path, fingertips=["panda_hand_tcp"])
+    assert "panda_finger_joint1" in hand.joint_names
+    assert "panda_finger_joint2" not in hand.joint_names
 
 
 def test_root_subtree_matches_pinocchio_relative_motion() -> None:

@@ -179,9 +179,13 @@ def _skew(w: FloatArray) -> FloatArray:
 
 
 def _rotation_angle(R: FloatArray) -> float:
-    """Angle in [0, pi] of a rotation matrix."""
+    """Angle in [0, pi] of a rotation matrix: ``atan2(||vee(R - R^T)||/2, (tr R - 1)/2)``,
+    accurate near 0 (where ``acos`` of the trace turns round-off into ~1e-8 rad) and near pi."""
     c = (float(np.trace(R)) - 1.0) / 2.0
-    return math.acos(min(1.0, max(-1.0, c)))
+    s = 0.5 * math.sqrt(
+        (R[2, 1] - R[1, 2]) ** 2 + (R[0, 2] - R[2, 0]) ** 2 + (R[1, 0] - R[0, 1]) ** 2
+    )
+    return math.atan2(s, c)
 
 
 def _rotation_log(R: FloatArray) -> tuple[FloatArray, float]:

@@ -67,6 +67,21 @@ def _located(node: Node, build: Callable[[], T], *, key: str | None = None) -> T
         raise target.error(str(exc)) from exc
 
 
+def _quoted_value_error(node: Node, message: str) -> ConfigError:
+    """A ConfigError at the name (a string value or list item of ``node``) that ``message`` quotes
+    first, e.g. ``variable: qA33`` for "unknown variable 'qA33'; ..." (else at ``node``)."""
+    best: tuple[int, Node] | None = None
+    for key, child in node.items():
+        if key in ("type", "name"):
+            continue
+        for item in list(child) if child.is_sequence else [child]:
+            if item.is_scalar and isinstance(item.scalar, str):
+                at = message.find(repr(item.scalar))
+                if at >= 0 and (best is None or at < best[0]):
+                    best = (at, item)
+    return (best[1] if best is not None else node).error(message)
+
+
 def _rotation(spec: Any) -> np.ndarray:
     if isinstance(spec, (int, float)):
         return rot_z(float(spec))
@@ -91,7 +106,8 @@ def _urdf_path(text: str, node: Node) -> Path:
 
 
 def build_urdf_hand(data: dict[str, Any], node: Node) -> Hand:
-    """``system.hand: {urdf: FILE, fingertips: [LINK | {name, link, offset}], root, mimic}``.
+    """``system.hand: {urdf: FILE | package://PKG/PATH, fingertips: [LINK | {name, link, offset}],
+    root, mimic, package_path}`` (relative paths against the configuration file's directory).
 
     See :func:`dexik.kinematics.urdf.load_urdf`; a model error (missing file, unknown link,
     unsupported joint) is located at ``urdf`` (or at ``fingertips`` when it names a fingertip).
@@ -105,11 +121,21 @@ def build_urdf_hand(data: dict[str, Any], node: Node) -> Hand:
         if name in fingertips:
             raise entry_node.error(f"fingertip name {name!r} is used twice; give a unique 'name'")
         fingertips[name] = {"link": spec["link"], "offset": spec["offset"]}
-    path = _urdf_path(data["urdf"], node["urdf"])
+    source = Path(node.file)
+    base_dir = source.parent if source.is_file() else None
+    path: str | Path = data["urdf"]
+    if not data["urdf"].startswith(("package://", "file://")):
+        path = _urdf_path(data["urdf"], node["urdf"])
 
     def load() -> Hand:
         return load_urdf(
-            path, fingertips=fingertips, root=data["root"], mimic=data["mimic"], name=data["name"]
+            path,
+            fingertips=fingertips,
+            root=data["root"],
+            mimic=data["mimic"],
+            name=data["name"],
+            package_path=data["package_path"] or (),
+            base_dir=base_dir,
         )
 
     try:
@@ -303,7 +329,9 @@ def _segment(
     if kind == "line":
         end = np.asarray(seg["to"], dtype=float)
         if end.size != position.size:
-            raise ConfigError(f"'to' has {end.size} coordinates, the trajectory {position.size}")
+            raise ConfigError(
+                f"'to' has {end.size} coordinates, the trajectory {position.size}", key="to"
+            )
         line = Line(tuple(position), tuple(end), seg["duration"], law=seg["law"], orientation=o)
         return line, end, end_orientation
     arc = Arc(
@@ -329,7 +357,7 @@ def build_trajectory(data: dict[str, Any], node: Node, object_pose: dict[str, An
         try:
             segment, position, orientation = _segment(seg, position, orientation, planar)
         except ConfigError as exc:
-            raise seg_node.error(exc.reason) from exc
+            raise seg_node.error(exc.reason, key=exc.key) from exc
         except DexikError as exc:
             raise seg_node.error(str(exc)) from exc
         segments.append(segment)
@@ -447,7 +475,11 @@ def build_solver(r: dict[str, Any], model: GraspModel, node: Node) -> tuple[Any,
     chain: list[tuple[str, Any]] = [(backend, solver)]
     for k, name in enumerate(r["fallback"]):
         if name not in CLIK_FALLBACKS:
-            _located(node["fallback"][k], partial(resolve_backend, name))
+            try:
+                resolve_backend(name)
+            except DexikError as exc:
+                clik = ", ".join(CLIK_FALLBACKS)
+                raise node["fallback"][k].error(f"{exc}; or a CLIK fallback: {clik}") from exc
         chain.append((name, make_fallback(name)))
     return FallbackSolver(chain), method, backend
 
@@ -491,7 +523,12 @@ def build_experiment(
                     "give each task a unique 'name'"
                 )
             seen[task.name] = t_node
-            _located(t_node, partial(task.bind, model))
+            try:
+                task.bind(model)
+            except ConfigError:
+                raise
+            except DexikError as exc:
+                raise _quoted_value_error(t_node, str(exc)) from exc
             if isinstance(task, FunctionTask) and task.mode == "track":
                 gain_laws[task.name] = task.gain
             tasks.append(task)

@@ -10,10 +10,12 @@ from __future__ import annotations
 import ast
 import math
 import operator
+import re
+import warnings
 from collections.abc import Callable
 from typing import Any
 
-from dexik.config.schema import Float
+from dexik.config.schema import Float, _error, _string_hint
 from dexik.config.yamlio import Node
 
 NAMES = {"pi": math.pi, "tau": math.tau, "e": math.e, "inf": math.inf}
@@ -29,7 +31,29 @@ MAX_LENGTH = 200
 
 
 class ExpressionError(ValueError):
-    pass
+    """The text is not an arithmetic expression of the allowed form (see the module docstring)."""
+
+
+_RE_DECIMAL_COMMA = re.compile(r"\s*[-+]?[0-9]+,[0-9]+\s*")
+_RE_WITH_UNIT = re.compile(
+    r"\s*(?P<number>[-+]?([0-9]+\.?[0-9]*|\.[0-9]+)([eE][-+]?[0-9]+)?)\s*(?P<unit>[A-Za-z]\w*)\s*"
+)
+
+
+def _number_hint(node: Node, text: str) -> str | None:
+    """Why ``text`` is probably not the number that was meant: YAML 1.1, a decimal comma, a unit."""
+    hint = _string_hint(node, "number")
+    if hint is not None:
+        return hint
+    if _RE_DECIMAL_COMMA.fullmatch(text):
+        return f"write a decimal point, not a comma: {text.strip().replace(',', '.')}"
+    match = _RE_WITH_UNIT.fullmatch(text)
+    if match is not None and match.group("unit") not in NAMES:
+        return (
+            f"write the number {match.group('number')} without the unit "
+            f"{match.group('unit')!r}: lengths are in m, angles in rad, times in s"
+        )
+    return None
 
 
 def evaluate(text: str) -> float:
@@ -37,7 +61,9 @@ def evaluate(text: str) -> float:
     if len(text) > MAX_LENGTH:
         raise ExpressionError(f"expression longer than {MAX_LENGTH} characters")
     try:
-        tree = ast.parse(text.strip(), mode="eval")
+        with warnings.catch_warnings():  # "1if x" etc. warn before they fail: stay quiet
+            warnings.simplefilter("ignore", SyntaxWarning)
+            tree = ast.parse(text.strip(), mode="eval")
     except SyntaxError as exc:
         raise ExpressionError(f"not an arithmetic expression ({exc.msg})") from None
 
@@ -55,9 +81,16 @@ def evaluate(text: str) -> float:
             if isinstance(node.op, ast.Pow) and abs(right) > 64:
                 raise ExpressionError("exponent too large (at most 64)")
             try:
-                return _BINARY[type(node.op)](left, right)
+                result = _BINARY[type(node.op)](left, right)
             except ZeroDivisionError:
                 raise ExpressionError("division by zero") from None
+            except OverflowError:
+                raise ExpressionError("the result is too large for a float") from None
+            if not isinstance(result, float):  # (-8) ** (1/3) is complex in Python
+                raise ExpressionError(
+                    "a negative number to a fractional power is not a real number"
+                )
+            return result
         if isinstance(node, ast.UnaryOp) and type(node.op) in _UNARY:
             return _UNARY[type(node.op)](walk(node.operand))
         if isinstance(node, ast.Name):
@@ -75,17 +108,34 @@ class Number(Float):
     def _convert(self, node: Node) -> float:
         value = node.scalar if node.is_scalar else None
         if isinstance(value, str):
+            expected = f"{self.expected()} or an arithmetic expression such as 'pi/2 - 0.1'"
             try:
                 result = evaluate(value)
             except ExpressionError as exc:
-                raise node.error(
-                    f"expected {self.expected()} or an arithmetic expression such as 'pi/2 - 0.1', "
-                    f"got {value!r}: {exc}"
+                hint = _number_hint(node, value)
+                # with a hint, the parser's complaint ("unknown name 'no'") is only noise
+                detail = "" if hint is not None else f": {exc}"
+                raise _error(
+                    node,
+                    f"expected {expected}, got {value!r}{detail}",
+                    expected=expected,
+                    hint=hint,
                 ) from None
+            if math.isnan(result) and not self.allow_nan:
+                raise _error(node, f"expected {self.expected()}, got {value!r} = nan")
             if self.finite and not math.isfinite(result):
-                raise node.error(f"expected a finite number, got {value!r} = {result}")
+                raise _error(
+                    node,
+                    f"expected a finite number, got {value!r} = {result}",
+                    expected="a finite number",
+                    hint="infinities are not allowed here",
+                )
             if not self._in_bounds(result):
-                raise node.error(f"expected {self.expected()}, got {value!r} = {result:g}")
+                raise _error(
+                    node,
+                    f"expected {self.expected()}, got {value!r} = {result:g}",
+                    expected=self.expected(),
+                )
             return result
         return super()._convert(node)
 

@@ -369,6 +369,8 @@ class Schema:
         expected = self.expected()
         if self.nullable:
             expected += " or null"
+        if hint is None and node.parts and node.is_null and node.text == "" and not node.style:
+            hint = "the value is empty"
         return _error(
             node,
             f"expected {expected}, got {node.describe()}{extra}",
@@ -490,15 +492,18 @@ class Float(_Number):
     """A real number. Integers are accepted (``1`` -> ``1.0``); booleans and strings are not.
 
     ``min``/``max`` are inclusive bounds, ``exclusive_min``/``exclusive_max`` strict ones.
-    With ``finite=True`` (default) ``.nan``, ``.inf`` and ``-.inf`` are rejected; NaN never
-    satisfies a bound.
+    With ``finite=True`` (default) ``.nan``, ``.inf`` and ``-.inf`` are rejected. With
+    ``finite=False`` the infinities are accepted (open bounds, an infinite horizon) but ``.nan``
+    still is not, unless ``allow_nan=True``: NaN is never a meaningful limit, and it would
+    slip through ``lower <= upper`` checks. NaN never satisfies a bound.
     """
 
     noun_plural = "numbers"
 
-    def __init__(self, *, finite: bool = True, **kwargs: Any) -> None:
+    def __init__(self, *, finite: bool = True, allow_nan: bool = False, **kwargs: Any) -> None:
         super().__init__(**kwargs)
         self.finite = finite
+        self.allow_nan = allow_nan
 
     def _convert(self, node: Node) -> float:
         value = node.scalar if node.is_scalar else None
@@ -517,6 +522,13 @@ class Float(_Number):
                 f"expected a finite number{self._suffix()}, got {describe_value(number)}",
                 expected="a finite number" + self._suffix(),
                 hint="NaN and infinities are not allowed here",
+            )
+        if math.isnan(number) and not self.allow_nan:
+            raise _error(
+                node,
+                f"expected {self.expected()} (infinities allowed), got .nan",
+                expected=self.expected(),
+                hint="NaN is not allowed here; write .inf or -.inf for an open bound",
             )
         if not self._in_bounds(number):
             raise self._wrong(node)
@@ -781,16 +793,29 @@ class Mapping(Schema):
     def _convert(self, node: Node) -> Any:
         return self._convert_mapping(node)
 
-    def _convert_checked(self, node: Node, discriminator: tuple[str, str]) -> Any:
-        """Validate ``node`` as a variant of a :class:`Tagged`: fields, ``into`` and ``check``."""
+    def _convert_checked(
+        self,
+        node: Node,
+        discriminator: tuple[str, str],
+        siblings: dict[str, Mapping] | None = None,
+    ) -> Any:
+        """Validate ``node`` as a variant of a :class:`Tagged`: fields, ``into`` and ``check``.
+
+        ``siblings`` (the other variants) let an unknown key name the variant it belongs to.
+        """
         if node.is_null and self.nullable:
             return None
-        value = self._convert_mapping(node, discriminator)
+        value = self._convert_mapping(node, discriminator, siblings)
         if self.check is not None:
             self._run_check(node, value)
         return value
 
-    def _convert_mapping(self, node: Node, discriminator: tuple[str, str] | None = None) -> Any:
+    def _convert_mapping(
+        self,
+        node: Node,
+        discriminator: tuple[str, str] | None = None,
+        siblings: dict[str, Mapping] | None = None,
+    ) -> Any:
         if not node.is_mapping:
             raise self._wrong(node)
         known = set(self.fields)
@@ -810,7 +835,8 @@ class Mapping(Schema):
                 continue
             if self.extra == "forbid":
                 allowed = sorted(known)
-                hint = _did_you_mean(key, allowed)
+                hint = _misplaced_key_hint(key, self, discriminator, siblings)
+                hint = hint or _did_you_mean(key, allowed)
                 message = f"unknown key {key!r}"
                 if hint:
                     message += f"; {hint}"
@@ -911,6 +937,52 @@ class Dict(Schema):
         return fragment
 
 
+def _child_mappings(schema: Schema, path: str, depth: int) -> Iterable[tuple[str, Mapping]]:
+    """The mappings that ``schema`` holds (through lists, dicts, unions), with their paths."""
+    if depth < 0:
+        return
+    if isinstance(schema, Mapping):
+        yield path, schema
+        for name, field_schema in schema.fields.items():
+            yield from _child_mappings(field_schema, f"{path}.{name}" if path else name, depth - 1)
+    elif isinstance(schema, Tagged):
+        for tag, variant in schema.variants.items():
+            yield from _child_mappings(variant, f"{path} ({schema.key}: {tag})", depth)
+    elif isinstance(schema, OneOf):
+        for alternative in schema.alternatives:
+            yield from _child_mappings(alternative, path, depth)
+    elif isinstance(schema, (List, Dict)):
+        yield from _child_mappings(schema.of, f"{path}[...]", depth)
+
+
+def _misplaced_key_hint(
+    key: str,
+    mapping: Mapping,
+    discriminator: tuple[str, str] | None,
+    siblings: dict[str, Mapping] | None,
+) -> str | None:
+    """Explain an unknown ``key`` that is a valid key elsewhere.
+
+    A key of another variant of the same tagged union (``backend`` under ``method: clik``) or
+    a key of a mapping nested one or two levels below (``integrator`` written at the top level
+    instead of under ``simulation``: an indentation slip).
+    """
+    if discriminator is not None and siblings:
+        owners = [tag for tag, variant in siblings.items() if key in variant.fields]
+        if owners:
+            tags = " or ".join(f"{discriminator[0]}: {tag}" for tag in owners)
+            return f"{key!r} belongs to {tags}, not to {discriminator[0]}: {discriminator[1]}"
+    owners = []
+    for name, field_schema in mapping.fields.items():
+        for path, child in _child_mappings(field_schema, name, 1):
+            if key in child.fields and path not in owners:
+                owners.append(path)
+    if owners:
+        shown = " or ".join(repr(o) for o in owners[:3])
+        return f"{key!r} is a key of {shown}: is it indented wrongly?"
+    return None
+
+
 # --------------------------------------------------------------------------------------------
 # Unions
 # --------------------------------------------------------------------------------------------
@@ -998,7 +1070,7 @@ class Tagged(Schema):
                 expected=f"a mapping with the key {self.key!r}",
                 allowed=allowed,
             )
-        return self.variants[tag]._convert_checked(node, (self.key, tag))
+        return self.variants[tag]._convert_checked(node, (self.key, tag), self.variants)
 
     def _json(self) -> dict[str, Any]:
         tags = list(self.variants)

@@ -246,7 +246,7 @@ def _hand_source_ok(hand: Any) -> Any:
     if hand["urdf"] is not None and hand["fingertips"] is None:
         return Invalid("a 'urdf' hand needs 'fingertips' (link names or {link, offset})")
     if hand["urdf"] is None:
-        for key in ("fingertips", "root"):
+        for key in ("fingertips", "root", "package_path"):
             if hand[key] is not None:
                 return Invalid(f"'{key}' belongs to a 'urdf' hand", at=key)
     return None
@@ -260,16 +260,25 @@ HAND = Mapping(
             min_len=1,
             nullable=True,
             default=None,
-            description="URDF file (relative to this configuration file), instead of 'chains'",
+            description="URDF file (relative to this configuration file) or package://PKG/PATH "
+            "(PKG searched in package_path, ROS_PACKAGE_PATH, example-robot-data), instead of "
+            "'chains'",
         ),
         "fingertips": List(of=URDF_FINGERTIP, min_len=1, nullable=True, default=None),
         "root": Str(
             min_len=1, nullable=True, default=None, description="URDF link of the hand base"
         ),
         "mimic": Str(
-            choices=["error", "independent"],
-            default="error",
-            description="URDF mimic joints: refuse them, or load them as independent joints",
+            choices=["error", "independent", "linear"],
+            default="linear",
+            description="URDF mimic joints: refuse them, load them as independent joints, or "
+            "'linear': q_full = M q + c over the independent joints",
+        ),
+        "package_path": List(
+            of=Str(min_len=1),
+            nullable=True,
+            default=None,
+            description="directories searched first for package://PKG (relative to this file)",
         ),
     },
     check=_hand_source_ok,
@@ -361,6 +370,18 @@ GAIN = Tagged(
     description="gain as a law of the task variable",
 )
 
+
+def _threshold_ok(th: Any) -> Any:
+    """Hysteresis: 'above' switches on above 'on' and off below 'off' (off <= on); 'below' mirrors."""
+    off, on, above = th["off"], th["on"], th["direction"] == "above"
+    if off is not None and (off > on if above else off < on):
+        relation = "<=" if above else ">="
+        return Invalid(
+            f"off {off:g} must be {relation} on {on:g} with direction {th['direction']!r}", at="off"
+        )
+    return None
+
+
 THRESHOLD = Mapping(
     {
         "on": NUM(),
@@ -369,6 +390,7 @@ THRESHOLD = Mapping(
     },
     nullable=True,
     default=None,
+    check=_threshold_ok,
 )
 
 _FUNCTION_FIELDS: dict[str, Any] = {
@@ -384,8 +406,17 @@ _FUNCTION_FIELDS: dict[str, Any] = {
 }
 
 
-def _function_task(**fields: Any) -> Mapping:
+def _function_task(dim_of: str | None = None, **fields: Any) -> Mapping:
+    """A task on a function; its dimension is 1, or the length of the list field ``dim_of``."""
+
     def check(task: dict[str, Any]) -> Any:
+        ref, dim = task["reference"], 1 if dim_of is None else len(task[dim_of])
+        if isinstance(ref, (list, tuple)) and len(ref) not in (1, dim):
+            rows = f"'{dim_of}' has {dim} entries" if dim_of else "the task has 1 row"
+            return Invalid(
+                f"reference has {len(ref)} values but {rows}; give one number or {dim}",
+                at="reference",
+            )
         if task["mode"] == "bound" and task["lower"] is None and task["upper"] is None:
             return Invalid("mode 'bound' needs 'lower' or 'upper' (or both)", at="mode")
         if (
@@ -416,9 +447,11 @@ TASK = Tagged(
         ),
         "fingertip_distance": _function_task(frames=List(of=Str(min_len=1), min_len=2, max_len=2)),
         "centering": _function_task(
-            contacts=List(of=Str(min_len=1), min_len=1), about=List(of=Str(min_len=1), min_len=1)
+            "contacts",
+            contacts=List(of=Str(min_len=1), min_len=1),
+            about=List(of=Str(min_len=1), min_len=1),
         ),
-        "posture": _function_task(variables=List(of=Str(min_len=1), min_len=1)),
+        "posture": _function_task("variables", variables=List(of=Str(min_len=1), min_len=1)),
         "contact_patch": Mapping(
             {
                 "name": Str(default="contact_patch"),

@@ -597,6 +597,7 @@ class _Builder:
         self.count = 0
         self.root: _Raw | None = None
         self.documents = 0
+        self.previous_end: tuple[int, int] = (1, 1)  # where the previous event ended (1-based)
 
     # -- errors --------------------------------------------------------------------------
     def _path(self, extra: tuple[KeyPart, ...] = ()) -> str | None:
@@ -609,8 +610,11 @@ class _Builder:
             else:
                 break
         text = format_key_path((*parts, *extra))
-        if len(text) > 120:
-            text = text[:50] + "..." + text[-50:]
+        if len(text) > 120:  # keep both ends, cut between parts: a.b[0][0]...[0][0]
+            head, tail = text[:50], text[-50:]
+            head = head[: max(head.rfind("["), head.rfind("."), 1)]
+            tail = tail[min((i for i in (tail.find("["), tail.find(".")) if i >= 0), default=0) :]
+            text = head + "..." + tail
         return text or None
 
     def fail(
@@ -622,6 +626,19 @@ class _Builder:
     def feed(self, event: Any) -> None:
         mark = event.start_mark
         line, column = mark.line + 1, mark.column + 1
+        previous_end = self.previous_end
+        end = getattr(event, "end_mark", None)
+        if end is not None:
+            self.previous_end = (end.line + 1, end.column + 1)
+        if (
+            isinstance(event, yaml_events.ScalarEvent)
+            and event.value == ""
+            and not event.style
+            and event.tag is None
+        ):
+            # An empty value (``key:`` with nothing after it) starts where the next token is,
+            # often lines below; locate it where the text before it ends (at the ':').
+            line, column = previous_end
         if isinstance(event, yaml_events.DocumentStartEvent):
             self.documents += 1
             if self.documents > 1:
@@ -913,10 +930,23 @@ def _read_source(
     return text, name
 
 
-def _syntax_error(exc: YAMLError, text: str, name: str) -> ConfigError:
+def _syntax_hint(problem: str) -> str:
+    """What usually causes a parser's ``problem``, as a parenthesized hint (or ``""``)."""
+    if "'\\t'" in problem:
+        return " (YAML does not allow tabs for indentation: indent with spaces)"
+    if "mapping values are not allowed" in problem:
+        return (
+            " (a key indented deeper than the keys above it, or a ': ' inside a plain value: "
+            "fix the indentation or quote the value)"
+        )
+    return ""
+
+
+def _syntax_error(exc: YAMLError, text: str, name: str, *, key: str | None = None) -> ConfigError:
     if isinstance(exc, MarkedYAMLError) and exc.problem_mark is not None:
         mark = exc.problem_mark
         reason = str(exc.problem or "syntax error")
+        reason += _syntax_hint(reason)
         if exc.context:
             context = str(exc.context)
             if exc.context_mark is not None:
@@ -928,6 +958,7 @@ def _syntax_error(exc: YAMLError, text: str, name: str) -> ConfigError:
             path=name,
             line=mark.line + 1,
             column=mark.column + 1,
+            key=key,
         )
     if isinstance(exc, ReaderError):
         line, column = _line_column(text, int(exc.position))
@@ -950,7 +981,8 @@ def _parse(text: str, name: str, max_nodes: int, max_depth: int) -> _Raw:
         for event in yaml.parse(text):
             builder.feed(event)
     except YAMLError as exc:
-        raise _syntax_error(exc, text, name) from None
+        # the key path where the parser was when it gave up: the value it was reading
+        raise _syntax_error(exc, text, name, key=builder._path()) from None
     except RecursionError:  # pragma: no cover - the parser is not recursive; defensive
         raise ConfigError("the document is nested too deeply", path=name) from None
     if builder.root is None:  # empty document

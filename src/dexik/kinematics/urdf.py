@@ -19,11 +19,34 @@ located by the nearest moving joint ``k`` above it and a fixed offset ``T_kL``:
 - a fingertip / contact frame on link ``L`` with offset ``O`` is ``Frame(name, k, T_kL · O)``.
 
 ``continuous`` joints are revolute joints without position limits. ``floating`` and ``planar``
-joints are refused. Mimic joints (``q_m = multiplier · q_src + offset``) need a linear joint map
-that :class:`Hand` does not have: by default they are refused with a :class:`ModelError`
-naming the joint; ``mimic="independent"`` loads them as ordinary independent joints (as
-Pinocchio's ``buildModelFromUrdf(..., mimic=False)`` does), so a task (e.g. a posture task) has
-to keep them consistent if that matters.
+joints are refused.
+
+Mimic joints (``<mimic joint="src" multiplier="m" offset="c"/>``: ``q_j = m q_src + c``), by
+``mimic``:
+
+- ``"error"``: refused with a :class:`ModelError` naming the joint;
+- ``"independent"``: loaded as ordinary independent joints (as Pinocchio's
+  ``buildModelFromUrdf(..., mimic=False)`` does), so a task has to keep them consistent;
+- ``"linear"`` (the default): a linear joint map. The hand's joint vector ``q`` holds the independent joints
+  only (document order); the full vector of the tree is ``q_full = M q + c``, where row ``j`` of
+  ``M`` is the unit row of ``j`` for an independent joint and ``m_j`` times the unit row of its
+  source for a mimic joint. A mimic of a mimic is resolved down to an independent joint
+  (``q_a = m_a (m_b q_src + c_b) + c_a``); a cycle, a source that is unknown, fixed or not below
+  ``root`` is refused. Poses are those of the full tree at ``q_full`` and the Jacobians are taken
+  w.r.t. the independent joints, ``J = J_full M`` (:class:`MimicHand`). Limits: a mimic joint
+  keeps its own ``<limit>`` through its source, whose limits become the intersection of its own
+  and of ``[(lower_j - c) / m, (upper_j - c) / m]`` (ends swapped for ``m < 0``) for every joint
+  mimicking it, and whose velocity limit becomes ``min(v_src, v_j / |m|)``; so a joint-limit task
+  on the source keeps every mimic joint inside its limits. An empty intersection is refused; a
+  zero multiplier pins the joint at ``c``, which must be inside its limits. Without mimic joints
+  ``"linear"`` returns a plain :class:`Hand` (nothing changes). A :class:`MimicHand` is never
+  planar (the planar fast path has no joint map): a planar grasp needs ``"independent"``.
+
+Model files are found by :func:`resolve_model_path`: a plain path (relative to ``base_dir``, or
+the working directory), ``file://PATH``, or ``package://PKG/PATH`` with ``PKG`` searched, in this
+order, in the directories of ``package_path``, of the ``ROS_PACKAGE_PATH`` environment variable
+and of example-robot-data if it is installed (see :func:`package_search_path`). Meshes are never
+read, so their ``package://`` references need not resolve.
 
 The hand base is the frame of the ``root`` link (by default the tree's root link): with
 ``root`` set to an inner link, only the subtree below it is loaded, seen from that link.
@@ -33,9 +56,11 @@ from __future__ import annotations
 
 import logging
 import math
+import os
 import xml.parsers.expat
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
+from functools import lru_cache
 from pathlib import Path
 from typing import Any, Literal
 
@@ -43,16 +68,28 @@ import numpy as np
 from numpy.typing import NDArray
 
 from dexik.exceptions import ModelError
-from dexik.kinematics.chain import Frame, Hand, Joint, JointKind, rpy_transform
+from dexik.kinematics.chain import Frame, Hand, HandKinematics, Joint, JointKind, rpy_transform
 
 logger = logging.getLogger(__name__)
 
 FloatArray = NDArray[np.float64]
-MimicPolicy = Literal["error", "independent"]
+MimicPolicy = Literal["error", "independent", "linear"]
+MIMIC_POLICIES = ("error", "independent", "linear")
 SUPPORTED_JOINT_TYPES = ("revolute", "continuous", "prismatic", "fixed")
 URDF_JOINT_TYPES = (*SUPPORTED_JOINT_TYPES, "floating", "planar")
 
-__all__ = ["SUPPORTED_JOINT_TYPES", "UrdfJoint", "UrdfModel", "load_urdf", "parse_urdf"]
+__all__ = [
+    "MIMIC_POLICIES",
+    "SUPPORTED_JOINT_TYPES",
+    "MimicHand",
+    "UrdfJoint",
+    "UrdfModel",
+    "load_urdf",
+    "package_search_path",
+    "parse_urdf",
+    "resolve_model_path",
+    "resolve_package_uri",
+]
 
 
 @dataclass
@@ -243,6 +280,126 @@ def _joint(element: _Element, path: Path) -> UrdfJoint:
     )
 
 
+# -- model lookup: plain paths, file:// and package:// URIs ------------------------------------
+PACKAGE_SCHEME = "package://"
+FILE_SCHEME = "file://"
+#: where example-robot-data's wheel (cmeel) puts its share directory, inside its distribution
+_ERD_SHARE = "cmeel.prefix/share/example-robot-data"
+
+
+@lru_cache(maxsize=1)
+def _example_robot_data_dirs() -> tuple[Path, ...]:
+    """``share/example-robot-data`` and its ``robots`` folder, if example-robot-data is installed.
+
+    Found through the installed distribution's metadata (no import: the package has no Python
+    module in its wheels); empty when it is not installed.
+    """
+    from importlib.metadata import PackageNotFoundError, distribution
+
+    try:
+        dist = distribution("example-robot-data")
+    except PackageNotFoundError:
+        return ()
+    share = Path(str(dist.locate_file(_ERD_SHARE)))
+    if not share.is_dir():
+        return ()
+    return (share, share / "robots")
+
+
+def _search_dir(entry: str | Path, base_dir: Path | None) -> Path:
+    path = Path(entry).expanduser()
+    if not path.is_absolute() and base_dir is not None:
+        path = base_dir / path
+    return path
+
+
+def package_search_path(
+    package_path: Sequence[str | Path] = (), *, base_dir: str | Path | None = None
+) -> list[tuple[str, Path]]:
+    """The directories searched for ``package://`` URIs, in order, with where each comes from.
+
+    ``package_path`` (relative entries against ``base_dir``, else the working directory), then
+    the ``ROS_PACKAGE_PATH`` environment variable (``os.pathsep``-separated), then
+    example-robot-data's ``share/example-robot-data`` and ``.../robots`` folders if it is
+    installed. Directories that do not exist are kept (an error message lists them).
+    """
+    base = None if base_dir is None else Path(base_dir)
+    if isinstance(package_path, (str, Path)):
+        raise ModelError(
+            f"package_path must be a list of directories, not the single value {str(package_path)!r}"
+        )
+    out = [("package_path", _search_dir(entry, base)) for entry in package_path]
+    ros = os.environ.get("ROS_PACKAGE_PATH", "")
+    out += [("ROS_PACKAGE_PATH", Path(e).expanduser()) for e in ros.split(os.pathsep) if e]
+    out += [("example-robot-data", d) for d in _example_robot_data_dirs()]
+    return out
+
+
+def _describe_search(searched: list[tuple[str, Path]]) -> str:
+    parts = []
+    for source in ("package_path", "ROS_PACKAGE_PATH", "example-robot-data"):
+        dirs = [str(d) + ("" if d.is_dir() else " (missing)") for s, d in searched if s == source]
+        empty = {
+            "package_path": "none given",
+            "ROS_PACKAGE_PATH": "unset",
+            "example-robot-data": "not installed",
+        }[source]
+        parts.append(f"{source}: {dirs if dirs else empty}")
+    return "; ".join(parts)
+
+
+def resolve_package_uri(
+    uri: str, package_path: Sequence[str | Path] = (), *, base_dir: str | Path | None = None
+) -> Path:
+    """The file a ``package://PKG/PATH`` URI names.
+
+    ``PKG`` is looked for in every directory ``D`` of :func:`package_search_path`, in order: it
+    is ``D/PKG`` if that is a directory, or ``D`` itself if ``D`` is named ``PKG`` (a
+    ``ROS_PACKAGE_PATH`` entry may be a package). The first package found is the one used (as
+    ROS does): if it has no ``PATH``, that is an error, even if a later copy has it.
+    Raises :class:`ModelError` naming the URI and every directory looked in.
+    """
+    if not uri.startswith(PACKAGE_SCHEME):
+        raise ModelError(f"{uri!r} is not a package URI ({PACKAGE_SCHEME}PACKAGE/PATH)")
+    package, _, relative = uri[len(PACKAGE_SCHEME) :].partition("/")
+    if not package or not relative.strip("/"):
+        raise ModelError(
+            f"package URI {uri!r} needs a package and a path: {PACKAGE_SCHEME}PACKAGE/PATH"
+        )
+    searched = package_search_path(package_path, base_dir=base_dir)
+    for source, directory in searched:
+        for candidate in (directory / package, directory):
+            if candidate.is_dir() and (candidate != directory or directory.name == package):
+                target = candidate / relative
+                if target.exists():
+                    return target
+                raise ModelError(
+                    f"package URI {uri!r}: package {package!r} was found at {str(candidate)!r} "
+                    f"(from {source}) but it has no {relative!r}"
+                )
+    raise ModelError(
+        f"package URI {uri!r}: package {package!r} not found; looked in "
+        f"{_describe_search(searched)}"
+    )
+
+
+def resolve_model_path(
+    path: str | Path,
+    *,
+    package_path: Sequence[str | Path] = (),
+    base_dir: str | Path | None = None,
+) -> Path:
+    """A model file: ``package://PKG/PATH`` (:func:`resolve_package_uri`), ``file://PATH``, or
+    a path (``~`` expanded; a relative path is taken against ``base_dir``, else the working
+    directory). Only a package URI is checked for existence here."""
+    text = str(path)
+    if text.startswith(PACKAGE_SCHEME):
+        return resolve_package_uri(text, package_path, base_dir=base_dir)
+    if text.startswith(FILE_SCHEME):
+        text = text[len(FILE_SCHEME) :]
+    return _search_dir(text, None if base_dir is None else Path(base_dir))
+
+
 def parse_urdf(path: str | Path) -> UrdfModel:
     """Read the links and joints of a URDF file (no meshes, no dynamics).
 
@@ -314,14 +471,203 @@ def _offset(spec: Any, where: str) -> FloatArray:
     return T
 
 
+# -- mimic joints: a linear joint map ------------------------------------------------------------
+class MimicHand(Hand):
+    """A hand whose joint vector holds the independent joints only: ``q_full = M q + c``.
+
+    ``full`` is the tree with every moving joint (mimic joints included, with their own limits);
+    ``mimic_matrix`` ``M`` (``n_full x n``) and ``mimic_offset`` ``c`` map the independent
+    joints to it. :meth:`forward` returns the kinematics of ``full`` at ``q_full`` (its ``q`` is
+    ``q_full`` and its ``joint_transforms`` are indexed like ``full.joints`` and
+    :attr:`frame_chain`); the Jacobians are ``J_full M`` (columns: the independent joints, so a
+    mimic joint's motion is added to its source's column). :attr:`joints` are the independent
+    joints, with the limits of :func:`load_urdf` (their own intersected with those their mimic
+    joints imply). The hand is never planar: the planar fast path has no joint map.
+    """
+
+    def __init__(
+        self,
+        full: Hand,
+        independent: Sequence[Joint],
+        mimic_matrix: FloatArray,
+        mimic_offset: FloatArray,
+    ) -> None:
+        # Hand.__init__ is not run: the independent joints alone are not a tree; the tree and its
+        # fast paths live in ``full``, and every method that reads them is overridden here.
+        M = np.array(mimic_matrix, dtype=float)
+        c = np.array(mimic_offset, dtype=float)
+        n_full, n = full.n_joints, len(independent)
+        if M.shape != (n_full, n) or c.shape != (n_full,):
+            raise ModelError(
+                f"hand {full.name!r}: joint map has M {M.shape} and c {c.shape}, expected "
+                f"({n_full}, {n}) and ({n_full},)"
+            )
+        M.setflags(write=False)
+        c.setflags(write=False)
+        self.full = full
+        self.name = full.name
+        self.base = full.base
+        self.joints = tuple(independent)
+        self.frames = full.frames
+        self.frame_by_name = full.frame_by_name
+        self.frame_chain = full.frame_chain  # indices of full.joints (kin.joint_transforms)
+        self.joint_index = {j.name: k for k, j in enumerate(self.joints)}
+        for j in self.joints:
+            if j.name not in full.joint_index:
+                raise ModelError(f"hand {full.name!r}: independent joint {j.name!r} is not a joint")
+        self.mimic_matrix = M
+        self.mimic_offset = c
+        # the nearest independent joint above each independent joint (-1: the base)
+        self.parent_index = np.full(n, -1, dtype=int)
+        for k, j in enumerate(self.joints):
+            p = int(full.parent_index[full.joint_index[j.name]])
+            while p >= 0 and full.joints[p].name not in self.joint_index:
+                p = int(full.parent_index[p])
+            if p >= 0:
+                self.parent_index[k] = self.joint_index[full.joints[p].name]
+        self._planar_tree = None
+        moves = np.abs(M) > 0.0
+        self._frame_joints = {
+            name: tuple(int(i) for i in np.flatnonzero(moves[list(chain)].any(axis=0)))
+            for name, chain in full.frame_chain.items()
+        }
+
+    def is_planar(self) -> bool:
+        """Always False (see the class docstring)."""
+        return False
+
+    def full_q(self, q: FloatArray) -> FloatArray:
+        """``q_full = M q + c``: every joint of the tree, mimic joints included."""
+        return self.mimic_matrix @ self.check_q(q) + self.mimic_offset
+
+    def forward(self, q: FloatArray, *, fast: bool = True) -> HandKinematics:
+        """The full tree's kinematics at ``q_full = M q + c`` (``fast`` as in :meth:`Hand.forward`)."""
+        return self.full.forward(self.full_q(q), fast=fast)
+
+    def frame_jacobian(self, name: str, kin: HandKinematics, *, fast: bool = True) -> FloatArray:
+        """``J_full M``: 6 x n, w.r.t. the independent joints."""
+        self._frame(name)
+        return self.full.frame_jacobian(name, kin, fast=fast) @ self.mimic_matrix
+
+    def frame_jacobians(self, names: Sequence[str], kin: HandKinematics) -> FloatArray:
+        """``(len(names), 6, n)``: :meth:`frame_jacobian` of every frame in ``names``."""
+        return self.full.frame_jacobians(names, kin) @ self.mimic_matrix
+
+    def frame_joints(self, name: str) -> tuple[int, ...]:
+        """Indices of the independent joints that move frame ``name`` (through ``M``)."""
+        self._frame(name)
+        return self._frame_joints[name]
+
+
+def _resolve_mimics(
+    model: UrdfModel, loaded: Sequence[UrdfJoint]
+) -> dict[str, tuple[str, float, float]]:
+    """``joint -> (independent source, multiplier, offset)`` for every loaded mimic joint.
+
+    Chains are composed (``q_a = m_a q_b + c_a``, ``q_b = m_b q_s + c_b`` give ``q_a = m_a m_b
+    q_s + m_a c_b + c_a``); cycles and sources that are not loaded moving joints are refused.
+    """
+    by_name = {j.name: j for j in loaded}
+    every = {j.name: j for j in model.joints}
+    resolved: dict[str, tuple[str, float, float]] = {}
+    for start in loaded:
+        if start.mimic is None or start.name in resolved:
+            continue
+        chain: list[tuple[str, float, float]] = []  # (mimic joint, multiplier, offset)
+        j = start
+        while j.mimic is not None and j.name not in resolved:
+            names = [name for name, _, _ in chain]
+            if j.name in names:
+                cycle = [*names[names.index(j.name) :], j.name]
+                raise ModelError(
+                    f"{model.where(j.line)}: mimic joints form a cycle: {' -> '.join(cycle)}"
+                )
+            source, multiplier, offset = j.mimic
+            chain.append((j.name, multiplier, offset))
+            if source not in by_name:
+                where = f"{model.where(j.line)}: joint {j.name!r} mimics joint {source!r}"
+                if source not in every:
+                    raise ModelError(f"{where}, which does not exist; joints: {list(every)}")
+                if every[source].type == "fixed":
+                    raise ModelError(f"{where}, which is a fixed joint (it has no position)")
+                raise ModelError(f"{where}, which is not below the root link")
+            j = by_name[source]
+        root, m, c = resolved.get(j.name, (j.name, 1.0, 0.0))
+        for name, multiplier, offset in reversed(chain):  # nearest the source first
+            m, c = multiplier * m, multiplier * c + offset
+            resolved[name] = (root, m, c)
+    return resolved
+
+
+def _mimic_hand(model: UrdfModel, full: Hand, loaded: Sequence[UrdfJoint]) -> Hand:
+    """``full`` itself without mimic joints, else the :class:`MimicHand` of the linear map."""
+    resolved = _resolve_mimics(model, loaded)
+    if not resolved:
+        return full
+    independent = [j for j in full.joints if j.name not in resolved]
+    column = {j.name: k for k, j in enumerate(independent)}
+    M = np.zeros((full.n_joints, len(independent)))
+    c = np.zeros(full.n_joints)
+    lower = {j.name: j.lower for j in independent}
+    upper = {j.name: j.upper for j in independent}
+    velocity = {j.name: j.velocity_limit for j in independent}
+    narrowed_by: dict[str, list[str]] = {}
+    for k, joint in enumerate(full.joints):
+        if joint.name not in resolved:
+            M[k, column[joint.name]] = 1.0
+            continue
+        source, m, offset = resolved[joint.name]
+        M[k, column[source]] = m
+        c[k] = offset
+        urdf_joint = next(u for u in loaded if u.name == joint.name)
+        if m == 0.0:
+            if not joint.lower <= offset <= joint.upper:
+                raise ModelError(
+                    f"{model.where(urdf_joint.line)}: mimic joint {joint.name!r} has multiplier 0 "
+                    f"and sits at {offset:g}, outside its limits "
+                    f"[{joint.lower:g}, {joint.upper:g}]"
+                )
+            continue
+        lo, hi = (joint.lower - offset) / m, (joint.upper - offset) / m
+        if m < 0.0:
+            lo, hi = hi, lo
+        if lo > lower[source] or hi < upper[source]:
+            narrowed_by.setdefault(source, []).append(joint.name)
+        lower[source], upper[source] = max(lower[source], lo), min(upper[source], hi)
+        velocity[source] = min(velocity[source], joint.velocity_limit / abs(m))
+        if lower[source] > upper[source]:
+            raise ModelError(
+                f"{model.where(urdf_joint.line)}: mimic joint {joint.name!r} "
+                f"(q = {m:g} q_{source} + {offset:g}, limits [{joint.lower:g}, "
+                f"{joint.upper:g}]) leaves no position of joint {source!r} that keeps every "
+                f"joint mimicking it inside its limits"
+            )
+    for source, mimics in narrowed_by.items():
+        logger.debug(
+            "%s: limits of joint %r narrowed to [%g, %g] by its mimic joints %s",
+            model.path,
+            source,
+            lower[source],
+            upper[source],
+            mimics,
+        )
+    joints = [
+        replace(j, lower=lower[j.name], upper=upper[j.name], velocity_limit=velocity[j.name])
+        for j in independent
+    ]
+    return MimicHand(full, joints, M, c)
+
+
 def load_urdf(
     path: str | Path,
     *,
     fingertips: Mapping[str, Mapping[str, Any]] | Sequence[str],
     root: str | None = None,
-    mimic: MimicPolicy = "error",
+    mimic: MimicPolicy = "linear",
     base: FloatArray | None = None,
     name: str | None = None,
+    package_path: Sequence[str | Path] = (),
+    base_dir: str | Path | None = None,
 ) -> Hand:
     """A :class:`Hand` from a URDF file, with one frame per entry of ``fingertips``.
 
@@ -329,14 +675,17 @@ def load_urdf(
     origin) or a mapping ``frame name -> {"link": link, "offset": {"xyz", "rpy"} | 4x4}``
     (contacts attached to a link with an offset). ``root`` is the link whose frame is the hand
     base (default: the tree's root); only joints below it are loaded. ``mimic``: see the
-    module docstring. ``base`` is the pose of the root link in the world (default identity).
+    module docstring (``"linear"`` returns a :class:`MimicHand` when the file has mimic
+    joints). ``base`` is the pose of the root link in the world (default identity).
+    ``path`` may be a ``package://`` URI, looked up with ``package_path`` (and ``base_dir``
+    for relative entries and a relative ``path``): see :func:`resolve_model_path`.
 
     The joints of the hand are the moving joints below ``root`` in depth-first order (children
     in document order), so every parent comes before its children.
     """
-    model = parse_urdf(path)
-    if mimic not in ("error", "independent"):
-        raise ModelError(f"mimic={mimic!r} is not allowed; allowed: ['error', 'independent']")
+    if mimic not in MIMIC_POLICIES:
+        raise ModelError(f"mimic={mimic!r} is not allowed; allowed: {list(MIMIC_POLICIES)}")
+    model = parse_urdf(resolve_model_path(path, package_path=package_path, base_dir=base_dir))
     root_link = model.root_link if root is None else root
     if root_link not in model.link_lines:
         raise ModelError(
@@ -348,6 +697,7 @@ def load_urdf(
     # link -> (moving joint it hangs from (None: base), offset from that joint's frame)
     link_frame: dict[str, tuple[str | None, FloatArray]] = {root_link: (None, np.eye(4))}
     joints: list[Joint] = []
+    loaded: list[UrdfJoint] = []  # the URDF joint of each entry of ``joints``
     # depth first over the joints, children in document order: parents come before children
     stack = list(reversed(by_parent.get(root_link, [])))
     while stack:
@@ -359,8 +709,9 @@ def load_urdf(
             if j.mimic is not None and mimic == "error":
                 raise ModelError(
                     f"{model.where(j.line)}: joint {j.name!r} mimics joint {j.mimic[0]!r} "
-                    f"(q = {j.mimic[1]:g} q_src + {j.mimic[2]:g}); dexik hands have no joint "
-                    "map: pass mimic='independent' to load it as an independent joint"
+                    f"(q = {j.mimic[1]:g} q_src + {j.mimic[2]:g}); pass mimic='linear' for the "
+                    "joint map q_full = M q + c, or mimic='independent' to load it as an "
+                    "independent joint"
                 )
             kind: JointKind = "prismatic" if j.type == "prismatic" else "revolute"
             try:
@@ -378,6 +729,7 @@ def load_urdf(
                 )
             except ModelError as exc:
                 raise ModelError(f"{model.where(j.line)}: {exc}") from exc
+            loaded.append(j)
             link_frame[j.child] = (j.name, np.eye(4))
         stack.extend(reversed(by_parent.get(j.child, [])))
     if isinstance(fingertips, Mapping):
@@ -422,6 +774,7 @@ def load_urdf(
         root_link,
     )
     try:
-        return Hand(joints, frames, base=base, name=model.name if name is None else name)
+        hand = Hand(joints, frames, base=base, name=model.name if name is None else name)
     except ModelError as exc:
         raise ModelError(f"{model.path}: {exc}") from exc
+    return _mimic_hand(model, hand, loaded) if mimic == "linear" else hand

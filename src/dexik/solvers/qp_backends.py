@@ -57,6 +57,7 @@ tolerance, and be at least as good as the known feasible point ``v_feasible``.
 
 from __future__ import annotations
 
+import difflib
 import logging
 import time
 import warnings
@@ -259,8 +260,11 @@ def resolve_backend(name: str, options: Mapping[str, object] | None = None) -> B
                 f"install it with `pip install {pip}`"
             )
         missing = sorted(set(PRESETS) - set(installed))
+        close = difflib.get_close_matches(name, [*installed, *PRESETS], n=1)
         raise BackendNotFoundError(
-            f"unknown QP backend {name!r}; installed backends: {installed}"
+            f"unknown QP backend {name!r}"
+            + (f" (did you mean {close[0]!r}?)" if close else "")
+            + f"; installed backends: {installed}"
             + (f"; known to dexik but not installed: {missing}" if missing else "")
             + " (any qpsolvers backend works once installed, e.g. `pip install osqp`)"
         )

@@ -36,6 +36,12 @@ class ContactDistanceTask(FunctionTask):
             matches = [v for v in model.variable_names if v in (f"xi_{c}", f"u_{c}")]
             if not matches:
                 contacts = [k.name for k in model.contacts if k.n_xi]
+                known = [k.name for k in model.contacts]
+                if str(c) not in known:
+                    raise TaskError(
+                        f"task {self.name!r}: unknown contact {c!r}; contacts: {known} "
+                        f"(sliding ones: {contacts})"
+                    )
                 raise TaskError(
                     f"task {self.name!r}: contact {c!r} has no sliding coordinate xi (only point "
                     f"contacts without friction slide); sliding contacts: {contacts}"

@@ -158,7 +158,13 @@ class FunctionTask(Task):
                 error=g.copy(),
                 info={"value": _scalar(g)},
             )
-        e = self.reference - g
+        ref = self.reference
+        if ref.shape != g.shape and ref.size != 1:
+            raise TaskError(
+                f"task {self.name!r}: reference has {ref.size} values but the task has "
+                f"{g.size} rows; give one number or {g.size}"
+            )
+        e = ref - g
         v = self._gain_variable(g, e)
         k = float(self.gain(v))
         if self.threshold is not None and self._threshold_state is not None:
