@@ -15,7 +15,8 @@ Jacobians, QP build and solve), end to end, with ``time.perf_counter``.
   ``VelocityLimit``), level 1
   fingertips and posture weighted ``w`` in one level.
 - dexik, hierarchy: level 0 limits, level 1 fingertips, level 2 posture (strict priorities),
-  ``HqpSolver("default")`` (DAQP native).
+  ``HqpSolver("default")`` (DAQP native), and the same by ``HqpSolver("daqp-hierarchical")``
+  (one DAQP call for the whole hierarchy).
 
 The fingertip task is the velocity ``J_p qdot = (g / dt) e`` with ``e = p_target - p`` and
 ``g`` = 1 (pink and mink's ``gain = 1``: their ``solve_ik`` minimizes ``||J dq + g e||`` with
@@ -90,9 +91,11 @@ class Problem:
 
 
 # -- dexik --------------------------------------------------------------------------------------
-def dexik_runner(pb: Problem, *, hierarchy: bool) -> Callable[[], dict[str, float]]:
+def dexik_runner(
+    pb: Problem, *, hierarchy: bool, backend: str = "default"
+) -> Callable[[], dict[str, float]]:
     hand, dt, n = pb.hand, pb.dt, pb.hand.n_joints
-    solver = HqpSolver("default")
+    solver = HqpSolver(backend)
     q = pb.q0.copy()
     eye = np.eye(n)
     vmax = np.array([j.velocity_limit for j in hand.joints])
@@ -224,6 +227,9 @@ def main(argv: list[str] | None = None) -> int:
         "dexik, one weighted level (+ hard limits)": lambda: dexik_runner(pb, hierarchy=False),
         "dexik, strict hierarchy tips > posture (+ hard limits)": lambda: dexik_runner(
             pb, hierarchy=True
+        ),
+        "dexik, strict hierarchy, DAQP hierarchical mode": lambda: dexik_runner(
+            pb, hierarchy=True, backend="daqp-hierarchical"
         ),
         "pink (daqp)": lambda: pink_runner(pb),
         "mink (daqp)": lambda: mink_runner(pb),

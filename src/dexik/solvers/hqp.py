@@ -419,7 +419,11 @@ class HqpSolver:
         tol = self.preset.tolerance
         reports = [_report(d, x, tol) for d in data]
         status = "relaxed" if any(r.relaxed_rows for r in reports) else "ok"
-        if status == "relaxed" and self.preset.solver == "daqp-hierarchical":
+        if (
+            status == "relaxed"
+            and self.preset.solver == "daqp-hierarchical"
+            and any(r.inequality_violation > 0.0 and r.relaxed_rows for r in reports)
+        ):
             self._certify_relaxed(data, n, x)
         total = time.perf_counter() - t_start
         return StepResult(
@@ -434,8 +438,9 @@ class HqpSolver:
         )
 
     def _certify_relaxed(self, data: list[_Level], n: int, x: FloatArray) -> None:
-        """DAQP's hierarchical mode reports only an exit flag: when its answer leaves rows unmet,
-        re-solve by the cascade on the native default and compare them level by level in the
+        """DAQP's hierarchical mode reports only an exit flag: when its answer leaves inequality
+        rows unmet (unmet equalities alone are the usual conflict of a lower level, not checked:
+        that would double the cost of most steps), re-solve by the cascade on the native default and compare them level by level in the
         mode's own objective (the violations of unit-norm rows, :func:`_unit_residual`). The
         cascade's point is feasible for that lexicographic problem, so an optimum is never worse
         than it at the first level where they differ: a level worse by more than the mode's
