@@ -129,12 +129,15 @@ def rotation_log(R: FloatArray) -> FloatArray:
     Accurate near the identity (first-order series) and near ``angle = pi`` (axis from the
     symmetric part).
     """
-    cos_a = float(np.clip(0.5 * (np.trace(R) - 1.0), -1.0, 1.0))
-    angle = math.acos(cos_a)
+    c = 0.5 * (float(np.trace(R)) - 1.0)
+    cos_a = min(1.0, max(-1.0, c))
     w = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+    # atan2 of sin (= ||w|| / 2) and cos: accurate at every angle, where acos of the trace
+    # turns round-off into errors growing like 1/(pi - angle)^2 near pi
+    angle = math.atan2(0.5 * float(np.linalg.norm(w)), c)
     if angle < 1e-6:
         return 0.5 * w * (1.0 + angle * angle / 6.0)
-    if math.pi - angle < 1e-4:
+    if math.pi - angle < 0.1:  # w / sin(angle) loses digits as sin -> 0
         # symmetric part: (R + R^T)/2 = cos I + (1 - cos) a a^T, so a a^T is known exactly
         B = (0.5 * (R + R.T) - cos_a * np.eye(3)) / (1.0 - cos_a)
         k = int(np.argmax(np.diag(B)))

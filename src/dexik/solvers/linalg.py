@@ -452,7 +452,8 @@ def strict_recursive(
         U, s, Vt = thin_svd(JN)
         # level 1 is cut like pinv(J_1); projected Jacobians relative to ||J_k||_F
         r = numerical_rank(s, rcond=rcond, scale=None if k == 0 else float(np.linalg.norm(J)))
-        xdot = xdot + pinv_from_svd(U, s, Vt, r) @ (v - J @ xdot)
+        # re-projected by N: round-off in J N must not disturb the levels above
+        xdot = xdot + N @ (pinv_from_svd(U, s, Vt, r) @ (v - J @ xdot))
         N = N - row_space_projector_from_svd(Vt, r)
     return xdot
 

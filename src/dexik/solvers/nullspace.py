@@ -964,7 +964,10 @@ class ClikSolver:
             scale = None if N is None else float(np.linalg.norm(A))
             r = linalg.numerical_rank(s, rcond=self.rcond, scale=scale)
             X, lam = self._inverse_svd(U, s, Vt, r)
-            y += X @ (lvl.target - A @ y)
+            step = X @ (lvl.target - A @ y)
+            # re-projected: round-off in A N, magnified by 1/sigma² for a nearly dependent
+            # task, must not leak into the directions of the levels above
+            y += step if N is None else N @ step
             if k < last:
                 P = linalg.row_space_projector_from_svd(Vt, r)
                 if N is None:
