@@ -281,6 +281,31 @@ def markdown(table: dict[str, dict[str, str]]) -> str:
         for name, outcome in row.items():
             lines.append(f"| `{name}` | {outcome} |")
         lines.append("")
+    lines += [
+        "## Faults over a motion (observed by other tests)",
+        "",
+        "| fault | resolution | what happens | test |",
+        "|---|---|---|---|",
+        "| kinematic singularity (finger through full stretch) | damped CLIK (fixed, adaptive), "
+        "damped HQP | velocity bounded by 1/(2 lambda) x target, continuous across the rank change "
+        "(jumps shrink as the sweep is refined); plain pinv and undamped HQP blow up | "
+        "`tests/test_singularities.py` |",
+        "| algorithmic singularity (two tasks turning parallel) | damped augmented / strict, damped "
+        "HQP | bounded and Lipschitz in the sweep; undamped strict grows like 1/t | "
+        "`tests/test_singularities.py` |",
+        "| start outside a joint limit (q3 = pi/2 + 0.05) | HQP (velocity damper) | driven back "
+        "geometrically (e <- (1 - gamma) e), no infeasibility, no fallback, hard level never relaxed "
+        "| `tests/test_joint_limit_recovery.py` |",
+        "| failure or Ctrl-C at step k | every resolution | timeseries.csv valid up to k, failure "
+        "recorded in metrics.json, exit 1 / 130 | `tests/test_configs.py` |",
+        "| damped HQP with a feasible hard row | HQP, damping > 0 | known defect: the hard row gets "
+        "1/(1 + lambda^2) of its correction and is reported relaxed (strict xfail) | "
+        "`tests/test_properties.py` |",
+        "| feasible stack leaving a sliver of freedom | HQP default | known defect: SolverError on "
+        "2 of ~20 000 random stacks (strict xfail); a fallback chain recovers | "
+        "`tests/test_properties.py` |",
+        "",
+    ]
     return "\n".join(lines)
 
 
