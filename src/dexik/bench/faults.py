@@ -302,7 +302,7 @@ def markdown(table: dict[str, dict[str, str]]) -> str:
         "1/(1 + lambda^2) of its correction and is reported relaxed (strict xfail) | "
         "`tests/test_properties.py` |",
         "| feasible stack leaving a sliver of freedom | HQP default | known defect: SolverError on "
-        "2 of ~20 000 random stacks (strict xfail); a fallback chain recovers | "
+        "2 of ~20 000 random stacks (strict xfail); quadprog and clarabel solve them | "
         "`tests/test_properties.py` |",
         "",
     ]
