@@ -50,7 +50,7 @@ def vec3(bound: float = 1.0) -> st.SearchStrategy[np.ndarray]:
     return st.tuples(f, f, f).map(lambda t: np.array(t, dtype=float))
 
 
-def close(actual: np.ndarray, desired: np.ndarray | float, atol: float) -> None:
+def assert_close(actual: np.ndarray, desired: np.ndarray | float, atol: float) -> None:
     """``|actual - desired| <= atol`` entry-wise (no relative part, unlike assert_allclose)."""
     np.testing.assert_allclose(actual, desired, rtol=0.0, atol=atol)
 
@@ -130,10 +130,12 @@ def test_spatial_frame_jacobian_equals_central_differences(case: tuple[Hand, np.
     kin = hand.forward(q)
     for name in ("tip", "mid"):
         J = hand.frame_jacobian(name, kin)
-        close(J, fd_twist(_pose_fn(hand, name), q, FD_STEP), atol=FD_TOL)
+        assert_close(J, fd_twist(_pose_fn(hand, name), q, FD_STEP), atol=FD_TOL)
         # the loop-over-joints reference agrees with the vectorized default to rounding
-        close(J, hand.frame_jacobian(name, kin, fast=False), atol=1e-13)
-    close(hand.frame_jacobians(["tip", "mid"], kin)[0], hand.frame_jacobian("tip", kin), atol=1e-13)
+        assert_close(J, hand.frame_jacobian(name, kin, fast=False), atol=1e-13)
+    assert_close(
+        hand.frame_jacobians(["tip", "mid"], kin)[0], hand.frame_jacobian("tip", kin), atol=1e-13
+    )
 
 
 @FAST
@@ -145,12 +147,12 @@ def test_planar_frame_jacobian_equals_central_differences(case: tuple[Hand, np.n
     J = hand.frame_jacobian("tip", kin)
     fd = fd_twist(_pose_fn(hand, "tip"), q, FD_STEP)
     # (links up to 1.5 m, 6 joints: lever arms up to 9 m; round-off ~eps 9 / 1e-6 ~ 2e-9)
-    close(J, fd, atol=FD_TOL)
+    assert_close(J, fd, atol=FD_TOL)
     # motion stays in the plane: no vz, wx, wy; wz = 1 for revolute joints, 0 for prismatic
     np.testing.assert_array_equal(J[[2, 3, 4]], 0.0)
     revolute = np.array([j.kind == "revolute" for j in hand.joints], dtype=float)
     np.testing.assert_array_equal(J[5], revolute)
-    close(J, hand.frame_jacobian("tip", kin, fast=False), atol=1e-12)
+    assert_close(J, hand.frame_jacobian("tip", kin, fast=False), atol=1e-12)
 
 
 @FAST
@@ -162,7 +164,7 @@ def test_frame_rotations_are_orthonormal(case: tuple[Hand, np.ndarray]) -> None:
         rotations = [T[:3, :3] for T in kin.frame_transforms.values()]
         rotations += [T[:3, :3] for T in kin.joint_transforms]
         for R in rotations:
-            close(R.T @ R, np.eye(3), atol=1e-12)
+            assert_close(R.T @ R, np.eye(3), atol=1e-12)
             assert abs(np.linalg.det(R) - 1.0) < 1e-12
         for T in kin.frame_transforms.values():
             np.testing.assert_array_equal(T[3], [0.0, 0.0, 0.0, 1.0])
@@ -177,7 +179,7 @@ def test_frame_rotations_are_orthonormal(case: tuple[Hand, np.ndarray]) -> None:
 @given(vec3(10.0), vec3(10.0))
 def test_skew_is_the_cross_product(a: np.ndarray, b: np.ndarray) -> None:
     S = skew(a)
-    close(S @ b, np.cross(a, b), atol=1e-12)
+    assert_close(S @ b, np.cross(a, b), atol=1e-12)
     np.testing.assert_array_equal(S, -S.T)
     np.testing.assert_array_equal(vee(S), a)
 
@@ -208,12 +210,12 @@ near_pi = st.one_of(
 @given(unit_vectors, accurate_angles)
 def test_so3_exp_log_round_trip(axis: np.ndarray, angle: float) -> None:
     R = axis_angle_matrix(axis, angle)
-    close(R.T @ R, np.eye(3), atol=1e-14)
+    assert_close(R.T @ R, np.eye(3), atol=1e-14)
     assert abs(np.linalg.det(R) - 1.0) < 1e-14
     w = rotation_log(R)
     # R is rounded to eps ~ 2e-16 per entry; a well-conditioned log is then good to a few eps
-    close(w, angle * axis, atol=1e-12)
-    close(so3_exp(w), R, atol=1e-12)
+    assert_close(w, angle * axis, atol=1e-12)
+    assert_close(so3_exp(w), R, atol=1e-12)
 
 
 @settings(max_examples=60, deadline=None)
@@ -224,8 +226,8 @@ def test_so3_log_near_pi_finds_the_axis_and_sign(axis: np.ndarray, angle: float)
     hence 1e-6 here; the xfail test below asks for round-off)."""
     R = axis_angle_matrix(axis, angle)
     w = rotation_log(R)
-    close(w, angle * axis, atol=1e-6)
-    close(so3_exp(w), R, atol=1e-6)
+    assert_close(w, angle * axis, atol=1e-6)
+    assert_close(so3_exp(w), R, atol=1e-6)
     assert float(np.dot(w, axis)) > 0.0
 
 
@@ -237,7 +239,7 @@ def test_so3_log_is_accurate_to_round_off_near_pi(delta: float) -> None:
         axis = rng.standard_normal(3)
         axis /= np.linalg.norm(axis)
         angle = math.pi - delta
-        close(rotation_log(axis_angle_matrix(axis, angle)), angle * axis, atol=1e-12)
+        assert_close(rotation_log(axis_angle_matrix(axis, angle)), angle * axis, atol=1e-12)
 
 
 @FAST
@@ -247,7 +249,7 @@ def test_so3_log_is_an_inverse_up_to_the_sign_at_pi(axis: np.ndarray, angle: flo
     R = axis_angle_matrix(axis, angle)
     w = rotation_log(R)
     assert float(np.linalg.norm(w)) <= math.pi + 1e-12
-    close(so3_exp(w), R, atol=1e-6)
+    assert_close(so3_exp(w), R, atol=1e-6)
 
 
 @FAST
@@ -256,14 +258,14 @@ def test_pose_errors_vanish_at_equality(
     p: np.ndarray, axis: np.ndarray, angle: float, turns: int
 ) -> None:
     R = axis_angle_matrix(axis, angle)
-    close(pose_error_spatial(p, R, p.copy(), R.copy()), 0.0, atol=1e-14)
-    close(orientation_error(R, R), 0.0, atol=1e-14)
+    assert_close(pose_error_spatial(p, R, p.copy(), R.copy()), 0.0, atol=1e-14)
+    assert_close(orientation_error(R, R), 0.0, atol=1e-14)
     planar = np.array([p[0], p[1], angle])
     shifted = planar + np.array([0.0, 0.0, 2.0 * math.pi * turns])  # the same pose
     np.testing.assert_array_equal(pose_error_planar(planar, planar), 0.0)
-    close(pose_error_planar(shifted, planar), 0.0, atol=1e-13)
+    assert_close(pose_error_planar(shifted, planar), 0.0, atol=1e-13)
     # and they are not trivially zero: a small rotation about the axis is measured exactly
-    close(orientation_error(axis_angle_matrix(axis, 1e-3) @ R, R), 1e-3 * axis, atol=1e-15)
+    assert_close(orientation_error(axis_angle_matrix(axis, 1e-3) @ R, R), 1e-3 * axis, atol=1e-15)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -362,7 +364,7 @@ def test_clik_pinv_meets_the_main_level_in_least_squares(
     assert abs(res.levels[0].residual - r) <= scale
     # J1 xdot is the (unique) projection of v1 onto range(J1), whatever the lower levels
     y = np.linalg.lstsq(J1, v1, rcond=None)[0]
-    close(J1 @ x, J1 @ y, atol=scale)
+    assert_close(J1 @ x, J1 @ y, atol=scale)
 
 
 def _nearly_dependent_stack() -> list[tuple[np.ndarray, np.ndarray]]:
@@ -419,22 +421,22 @@ def test_projectors_are_orthogonal_projectors(
     if duplicate:
         J = np.vstack([J, J[:1]])
     N = linalg.nullspace_projector(J)
-    close(N @ N, N, atol=1e-12)
-    close(N, N.T, atol=1e-15)
-    close(J @ N, 0.0, atol=1e-12 * max(1.0, float(np.linalg.norm(J))))
+    assert_close(N @ N, N, atol=1e-12)
+    assert_close(N, N.T, atol=1e-15)
+    assert_close(J @ N, 0.0, atol=1e-12 * max(1.0, float(np.linalg.norm(J))))
     true_rank = np.linalg.matrix_rank(J)
     assert abs(np.trace(N) - (n - true_rank)) < 1e-10
     X, N2 = linalg.pinv_and_projector(J)
-    close(N2, N, atol=1e-12)
+    assert_close(N2, N, atol=1e-12)
     # Penrose conditions of the pseudo-inverse
-    close(J @ X @ J, J, atol=1e-10 * max(1.0, float(np.linalg.norm(J))))
-    close(X @ J @ X, X, atol=1e-10 * max(1.0, float(np.linalg.norm(X))))
-    close(J @ X, (J @ X).T, atol=1e-10)
-    close(X @ J, (X @ J).T, atol=1e-10)
+    assert_close(J @ X @ J, J, atol=1e-10 * max(1.0, float(np.linalg.norm(J))))
+    assert_close(X @ J @ X, X, atol=1e-10 * max(1.0, float(np.linalg.norm(X))))
+    assert_close(J @ X, (J @ X).T, atol=1e-10)
+    assert_close(X @ J, (X @ J).T, atol=1e-10)
     Z = linalg.nullspace_basis(J)
     assert Z.shape == (n, n - true_rank)
-    close(Z.T @ Z, np.eye(n - true_rank), atol=1e-12)
-    close(Z @ Z.T, N, atol=1e-12)
+    assert_close(Z.T @ Z, np.eye(n - true_rank), atol=1e-12)
+    assert_close(Z @ Z.T, N, atol=1e-12)
 
 
 def _residuals(stack: list[tuple[np.ndarray, np.ndarray]], x: np.ndarray) -> np.ndarray:
@@ -452,11 +454,11 @@ def test_strict_recursive_lower_levels_never_degrade_higher_ones(
     x_ref = lexicographic_reference(stack)
     scale = 1e-8 * (1.0 + max(float(np.linalg.norm(v)) for _, v in stack))
     # every level's residual is the lexicographic optimum (explicit null-space bases)
-    close(_residuals(stack, full), _residuals(stack, x_ref), atol=scale)
+    assert_close(_residuals(stack, full), _residuals(stack, x_ref), atol=scale)
     # and the solution of every truncated stack leaves the residuals above unchanged
     for k in range(1, len(stack)):
         upper = solver.solve(levels_of(stack[:k])).velocity
-        close(_residuals(stack[:k], full), _residuals(stack[:k], upper), atol=scale)
+        assert_close(_residuals(stack[:k], full), _residuals(stack[:k], upper), atol=scale)
 
 
 @FAST
@@ -477,7 +479,7 @@ def test_augmented_lower_levels_never_change_higher_residuals(
             tol = (
                 scale * max(1.0, float(np.linalg.norm(J))) + 100 * EPS * np.linalg.norm(J, 2) * size
             )
-            close(J @ full, J @ upper, atol=tol)
+            assert_close(J @ full, J @ upper, atol=tol)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -709,7 +711,7 @@ def test_default_hqp_solves_feasible_stacks_with_a_sliver_of_freedom(name: str) 
     res = HqpSolver().solve(levels)
     assert np.all(np.isfinite(res.velocity))
     assert res.levels[0].relaxed_rows == ()
-    close(res.velocity, x_ref, atol=1e-6 * (1.0 + np.abs(x_ref).max()))
+    assert_close(res.velocity, x_ref, atol=1e-6 * (1.0 + np.abs(x_ref).max()))
 
 
 #: the smallest reproducer of the damped-HQP bug below: x0 >= 1 is hard and feasible (x = 0 is
