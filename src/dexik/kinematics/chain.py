@@ -269,6 +269,21 @@ class Hand:
         self._Oa = (O @ a[:, :, None])[:, :, 0]
         # parents indexed in an extended array whose last entry (index n) is the base
         self._parent_ext = [n if p < 0 else int(p) for p in self.parent_index.tolist()]
+        # joints grouped by depth in the tree (parents before children: one batched product
+        # per depth instead of one per joint); kept only when it saves products
+        depth = [0] * n
+        for k, parent in enumerate(self.parent_index.tolist()):
+            depth[k] = 0 if parent < 0 else depth[parent] + 1
+        groups = [[k for k in range(n) if depth[k] == d] for d in range(max(depth, default=-1) + 1)]
+        self._depth_groups: list[tuple[NDArray[np.intp], NDArray[np.intp]]] | None = None
+        if n and len(groups) < n:
+            self._depth_groups = [
+                (
+                    np.array(g, dtype=np.intp),
+                    np.array([self._parent_ext[k] for k in g], dtype=np.intp),
+                )
+                for g in groups
+            ]
         self._frame_parent_ext = np.array(
             [n if f.parent is None else self.joint_index[f.parent] for f in self.frames],
             dtype=np.intp,
@@ -369,8 +384,12 @@ class Hand:
         T = np.empty((n + 1, 4, 4))
         T[n] = self.base
         matmul = np.matmul
-        for k, parent in enumerate(self._parent_ext):
-            matmul(T[parent], L[k], out=T[k])
+        if self._depth_groups is not None:
+            for children, parents in self._depth_groups:
+                T[children] = T[parents] @ L[children]
+        else:
+            for k, parent in enumerate(self._parent_ext):
+                matmul(T[parent], L[k], out=T[k])
         F = T[self._frame_parent_ext] @ self._frame_offsets
         frames = {f.name: F[i] for i, f in enumerate(self.frames)}
         return HandKinematics(q, T[:n], frames)

@@ -95,6 +95,7 @@ is "relaxed" in this sense: that is the priority order at work, reported, not an
 from __future__ import annotations
 
 import logging
+import math
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
@@ -112,7 +113,7 @@ from dexik.solvers.qp_backends import (
     solve_level_qp,
 )
 from dexik.solvers.result import LevelReport, StepResult
-from dexik.tasks.rows import LevelRows, stack_levels
+from dexik.tasks.rows import LevelRows, TaskRows, stack_levels
 
 logger = logging.getLogger(__name__)
 
@@ -145,8 +146,68 @@ class _Level:
         return bool(self.bounded.any())
 
 
+_EMPTY = np.zeros(0)
+_EMPTY.flags.writeable = False
+_NO_ROWS = np.zeros(0, dtype=np.intp)
+_NO_ROWS.flags.writeable = False
+_RANGES: dict[int, NDArray[np.intp]] = {}
+
+
+def _range(m: int) -> NDArray[np.intp]:
+    """``arange(m)``, cached and read-only (row positions of a one-task level)."""
+    r = _RANGES.get(m)
+    if r is None:
+        r = _RANGES[m] = np.arange(m, dtype=np.intp)
+        r.flags.writeable = False
+    return r
+
+
+def _assemble_one(task: TaskRows, name: str, n: int) -> _Level:
+    """:func:`_assemble` of a level holding one active task of weight 1: its arrays as they are
+    (no stacking, no scaling), validated as the general path does."""
+    task.check_finite()
+    J = task.J if task.J.dtype == np.float64 else np.asarray(task.J, dtype=float)
+    m = J.shape[0]
+    empty = np.zeros((0, n))
+    if task.kind == "equality":
+        return _Level(
+            name,
+            (task.name,),
+            J,
+            task.target,
+            empty,
+            _EMPTY,
+            _EMPTY,
+            _range(m),
+            _NO_ROWS,
+            np.zeros(0, dtype=bool),
+        )
+    lo = np.asarray(task.lower_or_inf(), dtype=float)
+    hi = np.asarray(task.upper_or_inf(), dtype=float)
+    if (lo > hi).any():
+        i = int(np.flatnonzero(lo > hi)[0])
+        raise TaskError(
+            f"task {task.name!r}: lower bound {lo[i]} above upper bound {hi[i]} in row {i}"
+        )
+    return _Level(
+        name,
+        (task.name,),
+        empty,
+        _EMPTY,
+        J,
+        lo,
+        hi,
+        _NO_ROWS,
+        _range(m),
+        np.isfinite(lo) | np.isfinite(hi),
+    )
+
+
 def _assemble(level: LevelRows, index: int, n: int) -> _Level:
     """Stack the active tasks of ``level`` (validating them) into scaled rows."""
+    tasks = level.tasks
+    if len(tasks) == 1 and tasks[0].active and tasks[0].weight == 1.0:
+        return _assemble_one(tasks[0], level.name or f"level {index}", n)
     A_parts: list[FloatArray] = []
     b_parts: list[FloatArray] = []
     C_parts: list[FloatArray] = []
@@ -205,27 +266,30 @@ def _report(level: _Level, x: FloatArray, tol: float) -> LevelReport:
     eq_res = 0.0
     if level.A.shape[0]:
         r = level.A @ x - level.b
-        eq_res = float(np.linalg.norm(r))
-        bad = np.abs(r) > tol * (1.0 + np.abs(level.b))
-        relaxed.extend(int(i) for i in level.eq_pos[bad])
+        eq_res = math.sqrt(float(r @ r))
+        if eq_res > tol:  # else no |r_i| exceeds tol (1 + |b_i|)
+            bad = np.abs(r) > tol * (1.0 + np.abs(level.b))
+            relaxed.extend(level.eq_pos[bad].tolist())
     viol = 0.0
     active: tuple[int, ...] = ()
     if level.C.shape[0]:
         cx = level.C @ x
-        w = np.maximum(0.0, np.maximum(level.l - cx, cx - level.u))
-        viol = float(np.linalg.norm(w))
-        scale = 1.0 + np.abs(cx)
-        at = (cx <= level.l + tol * scale) | (cx >= level.u - tol * scale)
-        active = tuple(int(i) for i in np.flatnonzero(at))
-        relaxed.extend(int(i) for i in level.in_pos[w > tol * scale])
+        w = np.maximum(level.l - cx, cx - level.u)
+        np.maximum(w, 0.0, out=w)
+        viol = math.sqrt(float(w @ w))
+        band = tol * (1.0 + np.abs(cx))
+        at = (cx <= level.l + band) | (cx >= level.u - band)
+        active = tuple(np.flatnonzero(at).tolist())
+        if viol > 0.0:
+            relaxed.extend(level.in_pos[w > band].tolist())
     return LevelReport(
-        name=level.name,
-        residual=float(np.hypot(eq_res, viol)),
-        equality_residual=eq_res,
-        inequality_violation=viol,
-        active_rows=active,
-        relaxed_rows=tuple(sorted(relaxed)),
-        tasks=level.tasks,
+        level.name,
+        math.hypot(eq_res, viol),
+        eq_res,
+        viol,
+        active,
+        tuple(sorted(relaxed)) if relaxed else (),
+        level.tasks,
     )
 
 
@@ -642,25 +706,36 @@ def solve_daqp_hierarchical(
     breaks: list[int] = [0]  # DAQP holds its first level hard: an empty one makes all soft
     total = 0
     for lev in data:
-        rows = np.flatnonzero(lev.bounded)
-        m = lev.A.shape[0] + rows.size
+        me, mi = lev.A.shape[0], lev.C.shape[0]
+        if mi and not lev.bounded.all():
+            rows = np.flatnonzero(lev.bounded)
+            C, lo, hi = lev.C[rows], lev.l[rows], lev.u[rows]
+            mi = rows.size
+        else:
+            C, lo, hi = lev.C, lev.l, lev.u
+        m = me + mi
         if m == 0:
             continue
-        A_parts += [lev.A, lev.C[rows]]
-        bu_parts += [lev.b, np.minimum(lev.u[rows], DAQP_INF)]
-        bl_parts += [lev.b, np.maximum(lev.l[rows], -DAQP_INF)]
+        if me:
+            A_parts.append(lev.A)
+            bu_parts.append(lev.b)
+            bl_parts.append(lev.b)
+        if mi:
+            A_parts.append(C)
+            bu_parts.append(np.minimum(hi, DAQP_INF))
+            bl_parts.append(np.maximum(lo, -DAQP_INF))
         total += m
         breaks.append(total)
     if total == 0:
         return np.zeros(n), 0.0
-    A = np.ascontiguousarray(np.concatenate(A_parts))
+    A = np.concatenate(A_parts) if len(A_parts) > 1 else np.ascontiguousarray(A_parts[0])
     bu = np.concatenate(bu_parts)
     bl = np.concatenate(bl_parts)
     sense = np.zeros(total, dtype=np.intc)
     t0 = time.perf_counter()
     try:
         x, _f, flag, _info = daqp.solve(
-            np.eye(n),
+            np.eye(n),  # fresh: daqp wants writable buffers
             np.zeros(n),
             A,
             bu,

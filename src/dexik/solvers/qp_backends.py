@@ -145,12 +145,15 @@ PRESETS: dict[str, BackendPreset] = {
         "osqp",
         "osqp",
         {
-            "eps_abs": 1e-9,
-            "eps_rel": 1e-9,
+            # 1e-10: at 1e-9 the case study's centering level ended 2.8e-5 from the
+            # lexicographic optimum (400 states of the 1 ms run); 1e-10 gives 3.1e-7 for 27 %
+            # more time per solve (benchmarks/RESULTS.md)
+            "eps_abs": 1e-10,
+            "eps_rel": 1e-10,
             # OSQP's own polishing changed nothing at eps 1e-9 on our cascades, and OSQP 1.1
             # prints "Polishing not needed" to stdout whatever the verbosity: off
             "polishing": False,
-            "max_iter": 20_000,
+            "max_iter": 50_000,
             "eps_prim_inf": 1e-12,
             "eps_dual_inf": 1e-12,
         },
@@ -172,7 +175,9 @@ PRESETS: dict[str, BackendPreset] = {
         "proxqp",
         "proxqp-native",
         {
-            "eps_abs": 1e-9,
+            # 1e-10 with band 1e-9: 3.1e-9 from the lexicographic optimum on the case study's
+            # 400 states (1e-9 with band 1e-7: 1.2e-6), at the same cost
+            "eps_abs": 1e-10,
             "eps_rel": 0.0,
             "eps_primal_inf": 1e-15,
             "eps_dual_inf": 1e-15,
@@ -180,7 +185,7 @@ PRESETS: dict[str, BackendPreset] = {
             "initial_guess": "NO_INITIAL_GUESS",
         },
         null_reg=1e-6,
-        band=1e-7,
+        band=1e-9,
         tolerance=1e-6,
         polish=True,
         install="proxsuite",

@@ -183,6 +183,8 @@ class TaskRows:
         """
         if self.surely_finite():
             return
+        if self.kind == "inequality" and _screen_bounds(self.J, self.lower, self.upper):
+            return
         if not np.all(np.isfinite(self.J)):
             raise NumericalError(f"task {self.name!r}: Jacobian J has NaN or inf entries")
         if self.kind == "equality":
@@ -193,6 +195,17 @@ class TaskRows:
             for label, vec in (("lower", self.lower), ("upper", self.upper)):
                 if vec is not None and np.any(np.isnan(vec)):
                     raise NumericalError(f"task {self.name!r}: {label} has NaN entries")
+
+
+def _screen_bounds(J: FloatArray, lower: FloatArray | None, upper: FloatArray | None) -> bool:
+    """True if ``J`` is surely finite and neither bound holds a NaN (infinite bounds are fine):
+    ``min`` propagates NaN, so one reduction per bound (False: test entry-wise)."""
+    if not math.isfinite(float(np.vdot(J, J))):
+        return False
+    for vec in (lower, upper):
+        if vec is not None and vec.size and math.isnan(float(np.minimum.reduce(vec))):
+            return False
+    return True
 
 
 def _screen_finite(J: FloatArray, *vectors: FloatArray | None) -> bool:
