@@ -106,12 +106,14 @@ def dexik_runner(
         kin = hand.forward(q)
         J = hand.frame_jacobians(TIPS, kin)[:, :3, :].reshape(-1, n)
         p = np.concatenate([kin.frame_transforms[t][:3, 3] for t in TIPS])
-        tips = TaskRows("tips", J, feedback=(target - p) / dt)
-        posture = TaskRows("posture", eye, feedback=(pb.q0 - q) / dt, weight=pb.w**2)
-        limits = TaskRows(
+        # the hot-path constructor dexik's own tasks use in the control loop (shapes hold by
+        # construction; the solver still screens every array for NaN/inf)
+        tips = TaskRows.trusted("tips", J, feedback=(target - p) / dt)
+        posture = TaskRows.trusted("posture", eye, feedback=(pb.q0 - q) / dt, weight=pb.w**2)
+        limits = TaskRows.trusted(
             "limits",
             eye,
-            kind="inequality",
+            "inequality",
             lower=np.maximum(LIMIT_GAIN * (pb.lo - q) / dt, -vmax),
             upper=np.minimum(LIMIT_GAIN * (pb.hi - q) / dt, vmax),
         )
@@ -200,6 +202,7 @@ def mink_runner(pb: Problem) -> Callable[[], dict[str, float]]:
 
 
 def run(pb: Problem, make: Callable[[], Callable[[], dict[str, float]]], steps: int) -> dict:
+    """One closed loop of ``steps`` steps from q0: the step times and the tip errors."""
     step = make()
     times: list[float] = []
     errors: list[float] = []
@@ -209,6 +212,7 @@ def run(pb: Problem, make: Callable[[], Callable[[], dict[str, float]]], steps: 
         times.append(time.perf_counter() - t0)
         errors.append(pb.error_of(q))
     return {
+        "times": times,
         "median_us": 1e6 * statistics.median(times),
         "err_10": errors[min(9, steps - 1)],
         "err_final": errors[-1],
@@ -220,6 +224,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--steps", type=int, default=200)
     parser.add_argument("--dt", type=float, default=0.01)
     parser.add_argument("--posture-weight", type=float, default=1e-2)
+    parser.add_argument(
+        "--repeats",
+        type=int,
+        default=5,
+        help="closed loops per solver, interleaved across the solvers (times pooled)",
+    )
     parser.add_argument("--out", type=Path, default=None, help="write a Markdown report here")
     args = parser.parse_args(argv)
     pb = Problem(args.dt, args.posture_weight)
@@ -235,11 +245,27 @@ def main(argv: list[str] | None = None) -> int:
         "mink (daqp)": lambda: mink_runner(pb),
     }
     results: dict[str, dict | str] = {}
-    for label, make in runs.items():
-        try:
-            results[label] = run(pb, make, args.steps)
-        except ImportError as exc:
-            results[label] = f"skipped: {exc}"
+    for _ in range(max(1, args.repeats)):  # interleaved: load changes hit every solver alike
+        for label, make in runs.items():
+            if isinstance(results.get(label), str):
+                continue
+            try:
+                r = run(pb, make, args.steps)
+            except ImportError as exc:
+                results[label] = f"skipped: {exc}"
+                continue
+            prev = results.get(label)
+            if isinstance(prev, dict):
+                prev["times"] += r["times"]
+            else:
+                results[label] = r
+    pink = results.get("pink (daqp)")
+    pink_us = 1e6 * statistics.median(pink["times"]) if isinstance(pink, dict) else None
+    for r in results.values():
+        if isinstance(r, dict):
+            r["median_us"] = 1e6 * statistics.median(r["times"])
+            r["p95_us"] = 1e6 * statistics.quantiles(r["times"], n=20)[-1]
+            r["vs_pink"] = r["median_us"] / pink_us if pink_us else None
     versions = []
     for pkg in ("dexik", "pin", "pin-pink", "mink", "mujoco", "daqp", "numpy"):
         try:
@@ -247,16 +273,18 @@ def main(argv: list[str] | None = None) -> int:
         except Exception:
             versions.append(f"{pkg} (absent)")
     lines = [
-        "| solver | median time / step (µs) | tip error after 10 steps (m) | "
-        f"tip error after {args.steps} steps (m) |",
-        "| --- | ---: | ---: | ---: |",
+        "| solver | median time / step (µs) | p95 (µs) | time / pink's | tip error after 10 "
+        f"steps (m) | tip error after {args.steps} steps (m) |",
+        "| --- | ---: | ---: | ---: | ---: | ---: |",
     ]
     for label, r in results.items():
         if isinstance(r, str):
-            lines.append(f"| {label} | {r} | | |")
+            lines.append(f"| {label} | {r} | | | | |")
         else:
+            ratio = "" if r["vs_pink"] is None else f"{r['vs_pink']:.2f}"
             lines.append(
-                f"| {label} | {r['median_us']:.0f} | {r['err_10']:.3e} | {r['err_final']:.3e} |"
+                f"| {label} | {r['median_us']:.0f} | {r['p95_us']:.0f} | {ratio} | "
+                f"{r['err_10']:.3e} | {r['err_final']:.3e} |"
             )
     table = "\n".join(lines)
     report = "\n".join(
@@ -264,13 +292,15 @@ def main(argv: list[str] | None = None) -> int:
             "# Peer benchmark: Allegro hand, four fingertips + posture",
             "",
             "Generated by `python benchmarks/bench_peers.py "
-            f"--steps {args.steps} --dt {args.dt} --posture-weight {args.posture_weight}"
-            + (f" --out {args.out}`" if args.out else "`"),
+            f"--steps {args.steps} --dt {args.dt} --posture-weight {args.posture_weight} "
+            f"--repeats {args.repeats}" + (f" --out {args.out}`" if args.out else "`"),
             "(needs `pip install -e '.[peers]'`). See the script's docstring for the setup:",
             f"{args.steps} closed-loop steps of dt = {args.dt} s from q0 = lo + 0.3 (hi - lo)",
             "towards the fingertips at lo + 0.6 (hi - lo); posture weight/cost "
             f"{args.posture_weight}; joint limits hard everywhere. Time is the whole step",
-            "(kinematics, Jacobians, QP), median over the steps; error is the root-sum-square of",
+            "(kinematics, Jacobians, QP), median over the steps of every closed loop (the loops of",
+            "all solvers interleaved, so that load changes hit them alike), and its ratio to",
+            "pink's median in the same process; error is the root-sum-square of",
             "the four fingertip position errors, evaluated with dexik's kinematics for all solvers.",
             "",
             table,

@@ -276,6 +276,8 @@ class Hand:
             depth[k] = 0 if parent < 0 else depth[parent] + 1
         groups = [[k for k in range(n) if depth[k] == d] for d in range(max(depth, default=-1) + 1)]
         self._depth_groups: list[tuple[NDArray[np.intp], NDArray[np.intp]]] | None = None
+        self._depth_slices: tuple[NDArray[np.intp], NDArray[np.intp], list[tuple[int, int, int]]]
+        self._depth_slices = (np.zeros(0, dtype=np.intp), np.zeros(0, dtype=np.intp), [])
         if n and len(groups) < n:
             self._depth_groups = [
                 (
@@ -284,6 +286,30 @@ class Hand:
                 )
                 for g in groups
             ]
+            # the same in a depth-major layout, when every group's parents are the base or the
+            # previous group in the same order (serial fingers on one base: every hand we
+            # load): one slice product per depth, no gathers
+            order = [k for g in groups for k in g]
+            pos = {k: i for i, k in enumerate(order)}
+            plan: list[tuple[int, int, int]] = []  # (start, end, parent start or -1: base)
+            start = 0
+            ok = True
+            for d, g in enumerate(groups):
+                end = start + len(g)
+                parents = [self._parent_ext[k] for k in g]
+                if all(p == n for p in parents):
+                    plan.append((start, end, -1))
+                elif d > 0 and len(g) == len(groups[d - 1]) and [
+                    pos[p] if p != n else -1 for p in parents
+                ] == list(range(start - len(g), start)):
+                    plan.append((start, end, start - len(g)))
+                else:
+                    ok = False
+                    break
+                start = end
+            if ok:
+                perm = np.array(order, dtype=np.intp)
+                self._depth_slices = (perm, np.argsort(perm), plan)
         self._frame_parent_ext = np.array(
             [n if f.parent is None else self.joint_index[f.parent] for f in self.frames],
             dtype=np.intp,
@@ -384,7 +410,17 @@ class Hand:
         T = np.empty((n + 1, 4, 4))
         T[n] = self.base
         matmul = np.matmul
-        if self._depth_groups is not None:
+        perm, inverse, plan = self._depth_slices
+        if plan:
+            Lp = L[perm]
+            Tp = np.empty((n, 4, 4))
+            for start, end, parent in plan:
+                if parent < 0:
+                    matmul(self.base, Lp[start:end], out=Tp[start:end])
+                else:
+                    matmul(Tp[parent : parent + end - start], Lp[start:end], out=Tp[start:end])
+            T[:n] = Tp[inverse]
+        elif self._depth_groups is not None:
             for children, parents in self._depth_groups:
                 T[children] = T[parents] @ L[children]
         else:

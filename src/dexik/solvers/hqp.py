@@ -162,13 +162,25 @@ def _range(m: int) -> NDArray[np.intp]:
     return r
 
 
+_EMPTY_MATRICES: dict[int, FloatArray] = {}
+
+
+def _no_rows_matrix(n: int) -> FloatArray:
+    """A read-only ``0 x n`` matrix, cached."""
+    M = _EMPTY_MATRICES.get(n)
+    if M is None:
+        M = _EMPTY_MATRICES[n] = np.zeros((0, n))
+        M.flags.writeable = False
+    return M
+
+
 def _assemble_one(task: TaskRows, name: str, n: int) -> _Level:
     """:func:`_assemble` of a level holding one active task of weight 1: its arrays as they are
     (no stacking, no scaling), validated as the general path does."""
     task.check_finite()
     J = task.J if task.J.dtype == np.float64 else np.asarray(task.J, dtype=float)
     m = J.shape[0]
-    empty = np.zeros((0, n))
+    empty = _no_rows_matrix(n)
     if task.kind == "equality":
         return _Level(
             name,
@@ -272,16 +284,34 @@ def _report(level: _Level, x: FloatArray, tol: float) -> LevelReport:
             relaxed.extend(level.eq_pos[bad].tolist())
     viol = 0.0
     active: tuple[int, ...] = ()
-    if level.C.shape[0]:
-        cx = level.C @ x
-        w = np.maximum(level.l - cx, cx - level.u)
-        np.maximum(w, 0.0, out=w)
-        viol = math.sqrt(float(w @ w))
-        band = tol * (1.0 + np.abs(cx))
-        at = (cx <= level.l + band) | (cx >= level.u - band)
+    mi = level.C.shape[0]
+    if mi and mi <= 64:  # a few rows: one pass in Python floats beats a dozen numpy calls
+        cx = (level.C @ x).tolist()
+        lows, highs, pos = level.l.tolist(), level.u.tolist(), level.in_pos.tolist()
+        at_rows: list[int] = []
+        sq = 0.0
+        for i in range(mi):
+            c, lo, hi = cx[i], lows[i], highs[i]
+            band = tol * (1.0 + abs(c))
+            w = lo - c if c < lo else (c - hi if c > hi else 0.0)
+            if w > 0.0:
+                sq += w * w
+                if w > band:
+                    relaxed.append(pos[i])
+            if c <= lo + band or c >= hi - band:
+                at_rows.append(i)
+        viol = math.sqrt(sq)
+        active = tuple(at_rows)
+    elif mi:
+        cx_a = level.C @ x
+        w_a = np.maximum(level.l - cx_a, cx_a - level.u)
+        np.maximum(w_a, 0.0, out=w_a)
+        viol = math.sqrt(float(w_a @ w_a))
+        band_a = tol * (1.0 + np.abs(cx_a))
+        at = (cx_a <= level.l + band_a) | (cx_a >= level.u - band_a)
         active = tuple(np.flatnonzero(at).tolist())
         if viol > 0.0:
-            relaxed.extend(level.in_pos[w > band].tolist())
+            relaxed.extend(level.in_pos[w_a > band_a].tolist())
     return LevelReport(
         level.name,
         math.hypot(eq_res, viol),
@@ -748,7 +778,7 @@ def solve_daqp_hierarchical(
         raise SolverError(f"backend 'daqp-hierarchical' raised: {exc}") from exc
     dt = time.perf_counter() - t0
     x = np.array(x, dtype=float, copy=True)
-    if flag < 1 or not np.all(np.isfinite(x)):
+    if flag < 1 or not (math.isfinite(float(x @ x)) or np.all(np.isfinite(x))):
         raise SolverError(
             f"backend 'daqp-hierarchical' failed (exit flag {flag}) on {len(breaks) - 1} levels"
         )
