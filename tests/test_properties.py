@@ -726,15 +726,10 @@ DAMPED_REPRODUCER = (
     (np.eye(2), np.array([1.0, -1.0])),
 )
 
-DAMPED_BUG = (
-    "BUG dexik.solvers.hqp.HqpSolver(damping>0): a level's QP minimizes lambda^2/2 ||t||^2 + "
-    "1/2 ||s||^2, trading the motion t against the inequality slack s, so a feasible hard "
-    "inequality is corrected only by 1/(1 + lambda^2) of what it needs and reported relaxed "
-    "(x0 >= 1 from x = 0 gives x0 = 1/(1 + lambda^2)); every backend does the same"
-)
+# fixed: the damping applies to the motion a level's equalities ask (y), not to the null-space
+# coordinates t, so it no longer trades a hard row's slack (x0 >= 1 from 0 gave 1/(1 + lambda^2))
 
 
-@pytest.mark.xfail(strict=True, reason=DAMPED_BUG)
 @FAST
 @given(feasible_hierarchies(), st.floats(min_value=1e-3, max_value=1.0))
 @example(DAMPED_REPRODUCER, 0.5)

@@ -298,8 +298,8 @@ def markdown(table: dict[str, dict[str, str]]) -> str:
         "| `tests/test_joint_limit_recovery.py` |",
         "| failure or Ctrl-C at step k | every resolution | timeseries.csv valid up to k, failure "
         "recorded in metrics.json, exit 1 / 130 | `tests/test_configs.py` |",
-        "| damped HQP with a feasible hard row | HQP, damping > 0 | known defect: the hard row gets "
-        "1/(1 + lambda^2) of its correction and is reported relaxed (strict xfail) | "
+        "| damped HQP with a feasible hard row | HQP, damping > 0 | the row is met exactly "
+        "(damping acts on the motion the equalities ask, never against a hard row's slack) | "
         "`tests/test_properties.py` |",
         "| feasible stack leaving a sliver of freedom | HQP default | known defect: SolverError on "
         "2 of ~20 000 random stacks (strict xfail); quadprog and clarabel solve them | "

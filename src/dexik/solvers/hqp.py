@@ -35,7 +35,7 @@ a signed slack ``s`` per inequality row, level ``k`` solves
 .. math::
 
     \\min_{y,t,s}\\; \\tfrac12\\|y - c\\|^2 + \\tfrac12\\|s\\|^2
-        + \\tfrac{\\lambda^2}{2}\\left(\\|S_1^{-1} y\\|^2 + \\|t\\|^2\\right)
+        + \\tfrac{\\lambda^2}{2}\\|S_1^{-1} y\\|^2
 
     \\text{s.t.}\\quad g_{lo} - G x_{k-1} \\le G B [y; t] \\le g_{hi} - G x_{k-1}
     \\quad\\text{(frozen rows of the levels above)}
@@ -45,9 +45,12 @@ a signed slack ``s`` per inequality row, level ``k`` solves
 which is ``min F_k(x)/2`` over ``x in x_{k-1} + range(Z_{k-1})`` and the frozen rows
 (``||A_k x - b_k||^2 = ||y - c||^2 + const``, and at the optimum ``s_i`` is the signed violation
 of row ``i``, ``|s_i| = w_i``). ``lambda`` is the optional ``damping`` (0 by default: strict
-priorities; ``lambda > 0`` gives damped least squares inside every level, bounded near
-singularities). The Hessian is ``diag(1 + lambda^2/S_1^2, lambda^2, 1)``: with ``lambda = 0``
-the ``t`` coordinates are flat; backends that need a positive definite Hessian (DAQP, quadprog;
+priorities; ``lambda > 0`` damps the motion a level's equalities ask, ``||S_1^-1 y||`` being
+the size of that motion, so it stays bounded near singularities; the null-space coordinates
+``t`` are not damped, so that damping never trades a hard inequality's slack against motion:
+a feasible hard row is met exactly whatever ``lambda``, and the final regularization still picks
+the smallest motion). The Hessian is ``diag(1 + lambda^2/S_1^2, 0, 1)``: the ``t`` coordinates
+are flat; backends that need a positive definite Hessian (DAQP, quadprog;
 by preset also ProxQP and Clarabel, which fail less often that way) get a curvature ``mu`` there
 (their preset's ``null_reg``) and the bias is removed by an exact active-set polish
 (:func:`dexik.solvers.qp_backends.polish`).
@@ -614,7 +617,7 @@ class HqpSolver:
                 l_rel = lev.l[rows] - C @ x
                 u_rel = lev.u[rows] - C @ x
                 qp = self._level_qp(
-                    B, hy, c, C, l_rel, u_rel, frozen, x, rho, lam2, f"level {k} ({lev.name!r})"
+                    B, hy, c, C, l_rel, u_rel, frozen, x, rho, f"level {k} ({lev.name!r})"
                 )
                 ans = self._qp(qp)
                 n_qp += 1
@@ -667,7 +670,6 @@ class HqpSolver:
         frozen: _Frozen,
         x: FloatArray,
         rho: int,
-        lam2: float,
         label: str,
     ) -> LevelQP:
         """Assemble the QP of one level in the coordinates ``v = [y; t; s]``."""
@@ -676,9 +678,9 @@ class HqpSolver:
         nv = r + mi
         h_true = np.ones(nv)
         h_true[:rho] = hy
-        h_true[rho:r] = lam2
+        h_true[rho:r] = 0.0  # t is not damped (see the module docstring)
         h = h_true.copy()
-        if lam2 == 0.0 and self.preset.null_reg > 0.0:
+        if self.preset.null_reg > 0.0:
             h[rho:r] = self.preset.null_reg
         f = np.zeros(nv)
         f[:rho] = -c
