@@ -11,14 +11,14 @@ the degenerate angles of every draw.
 from __future__ import annotations
 
 import math
+import os
 
 import numpy as np
 import pytest
 import quadprog
-from hypothesis import HealthCheck, assume, example, given, reject, settings
+from hypothesis import HealthCheck, assume, example, given, settings
 from hypothesis import strategies as st
 
-from dexik.exceptions import SolverError
 from dexik.kinematics.chain import Frame, Hand, Joint, JointKind, planar_chain, rpy_transform
 from dexik.solvers import linalg
 from dexik.solvers.hqp import HqpSolver
@@ -39,7 +39,11 @@ from stack_helpers import lexicographic_reference
 
 #: the bounded settings of every test here (no deadline: the first call of a solver imports and
 #: warms up its backend)
-FAST = settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+FAST = settings(
+    max_examples=int(os.environ.get("DEXIK_HYPOTHESIS_EXAMPLES", "30")),
+    deadline=None,
+    suppress_health_check=[HealthCheck.too_slow],
+)
 
 finite = st.floats(min_value=-1.0, max_value=1.0, allow_nan=False, allow_infinity=False)
 seeds = st.integers(min_value=0, max_value=2**32 - 1)
@@ -537,14 +541,10 @@ def hqp_levels(hard, soft, last) -> list[LevelRows]:
 
 
 def solve_or_reject(solver: HqpSolver, levels: list[LevelRows]) -> StepResult:
-    """``solver.solve(levels)``; a SolverError rejects the draw. About 1 draw in 3000 hits the
-    sliver bug pinned by ``test_default_hqp_solves_feasible_stacks_with_a_sliver_of_freedom``;
-    the failure must at least be the documented one, naming the backend and the level."""
-    try:
-        return solver.solve(levels)
-    except SolverError as exc:
-        assert "backend 'default' failed at level" in str(exc)
-        reject()
+    """``solver.solve(levels)``: every draw is feasible, so any SolverError fails the test (the
+    sliver stacks that used to fail, about 1 draw in 3000, are pinned by
+    ``test_default_hqp_solves_feasible_stacks_with_a_sliver_of_freedom``)."""
+    return solver.solve(levels)
 
 
 def violation(C: np.ndarray, l: np.ndarray, u: np.ndarray, x: np.ndarray) -> np.ndarray:
@@ -610,7 +610,11 @@ def quadprog_level(n: int, hard, soft) -> np.ndarray | None:
     return z[:n] if np.all(np.isfinite(z)) else None
 
 
-@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(
+    max_examples=int(os.environ.get("DEXIK_HYPOTHESIS_EXAMPLES", "40")),
+    deadline=None,
+    suppress_health_check=[HealthCheck.too_slow],
+)
 @given(feasible_hierarchies())
 def test_hqp_holds_feasible_hard_inequalities_and_is_optimal_below(case) -> None:
     n, hard, soft, last = case
@@ -693,17 +697,55 @@ SLIVER_CASES = {
 }
 
 
+#: found by a 20 000-example run of the property test above: the hard rows leave a strip whose
+#: direction d is almost orthogonal to the soft row (c_soft . d ~ -7e-4), so the soft level's
+#: optimum (violation 0) lies ~4000 units out; the level QP's curvature mu on the flat
+#: coordinates and its three proximal steps stop at x ~ 336 (violation^2 0.40 left)
+FAR_OPTIMUM = (
+    2,
+    [
+        (
+            np.array([[0.08992091909431543, 0.08711941427444947]]),
+            np.array([-0.17880096488749778]),
+            np.array([np.inf]),
+        ),
+        (
+            np.array([[2.1661655703446008, -3.9257632684086]]),
+            np.array([-7.518027256431942]),
+            np.array([-6.022451484137364]),
+        ),
+    ],
+    (
+        np.zeros((2, 2)),
+        np.array([3.054616961186536, 2.720633256011343]),
+        np.array([[-0.029513142211866822, 0.05318389210934033]]),
+        np.array([-1.9050207281411682]),
+        np.array([-0.6103705118003262]),
+    ),
+    (
+        np.array(
+            [[1.9090767751842563, 0.25175145326387866], [-1.1998163154556776, 0.13299450694937912]]
+        ),
+        np.array([-0.1740828203976335, 1.0840877624258762]),
+    ),
+)
+
+
 @pytest.mark.xfail(
     strict=True,
-    raises=SolverError,
-    reason="BUG dexik.solvers.hqp/qp_backends, backend 'default': on these feasible stacks "
-    "the frozen rows (an equality-like hard row lower = upper, then a frozen inequality) leave "
-    "the last level a sliver one band wide, and its QP raises SolverError although v = 0 is "
-    "feasible: 'objective 2.02e-07 worse than at a known feasible point' (first stack; "
-    "polish=False or band=1e-9 avoid it) or 'no solution returned (daqp exit flag -1)' (second "
-    "stack; also with polish=False, band=1e-9, and with qpsolvers' daqp and osqp); quadprog and "
-    "clarabel solve both",
+    reason="LIMITATION dexik.solvers.hqp (default backend): an optimum thousands of units away "
+    "along an almost flat direction is not reached; the level QP's curvature mu on the flat "
+    "coordinates is removed by the polish and three proximal steps, which stop at x ~ 336 "
+    "(quadprog, which needs the same curvature, happens to get there)",
 )
+def test_default_hqp_reaches_an_optimum_far_along_a_flat_direction() -> None:
+    _n, hard, soft, last = FAR_OPTIMUM
+    x = HqpSolver().solve(hqp_levels(hard, soft, last)).velocity
+    f_opt = float(soft[1] @ soft[1])  # the equality rows are 0: violation 0 is the optimum
+    assert level_objective(soft, x) <= f_opt + 1e-6 * (1.0 + f_opt)
+
+
+# fixed: rows with lower == upper are frozen exactly (out of the basis Z), not as a sliver
 @pytest.mark.parametrize("name", sorted(SLIVER_CASES))
 def test_default_hqp_solves_feasible_stacks_with_a_sliver_of_freedom(name: str) -> None:
     levels = SLIVER_CASES[name]

@@ -301,9 +301,13 @@ def markdown(table: dict[str, dict[str, str]]) -> str:
         "| damped HQP with a feasible hard row | HQP, damping > 0 | the row is met exactly "
         "(damping acts on the motion the equalities ask, never against a hard row's slack) | "
         "`tests/test_properties.py` |",
-        "| feasible stack leaving a sliver of freedom | HQP default | known defect: SolverError on "
-        "2 of ~20 000 random stacks (strict xfail); quadprog and clarabel solve them | "
-        "`tests/test_properties.py` |",
+        "| hard row with lower == upper above other frozen rows | HQP default | frozen "
+        "exactly like an equality (it used to leave a sliver one band wide and DAQP failed on 2 "
+        "of ~20 000 random feasible stacks) | `tests/test_properties.py` |",
+        "| a level's optimum thousands of units away along an almost flat direction | HQP "
+        "default | known limitation: stops short (x ~ 336 of ~4000, violation^2 0.40 left), "
+        "reported as that level's residual; found by a 20 000-example property run (strict xfail) "
+        "| `tests/test_properties.py` |",
         "",
     ]
     return "\n".join(lines)

@@ -56,7 +56,9 @@ by preset also ProxQP and Clarabel, which fail less often that way) get a curvat
 (:func:`dexik.solvers.qp_backends.polish`).
 
 After the level: ``x_k = x_{k-1} + B [y*; t*]``; its equalities are frozen exactly by
-``Z_k = Z_{k-1} V_2`` (``A_k x`` can no longer change); its inequality rows join the frozen rows
+``Z_k = Z_{k-1} V_2`` (``A_k x`` can no longer change), and so are its inequality rows with
+``lower == upper`` (equalities in all but name: ``c x`` is the same at every minimizer); its
+other inequality rows join the frozen rows
 with bounds ``[l - w^lo - beta_i, u + w^up + beta_i]`` where ``w^lo``, ``w^up`` are the achieved
 violations below/above and ``beta_i = band (1 + |c_i x_k|)`` a band tied to the backend's
 tolerance (so that a loose solver does not make lower levels infeasible). Before each level the
@@ -626,9 +628,9 @@ class HqpSolver:
                 if ans.v is None:  # pragma: no cover - solve_level_qp raises first
                     raise SolverError(f"backend {preset.name!r} gave no answer at level {k}")
                 x = x + B @ ans.v[:r]
-            if mi:
-                frozen.add(lev.C[rows], lev.l[rows], lev.u[rows], x, preset.band)
             Z = ZV[:, rho:]
+            if mi:
+                Z = self._freeze(lev, rows, frozen, x, Z)
         if self.regularization == "min-norm" and Z.shape[1]:
             step = -(Z @ (Z.T @ x))
             if frozen.m == 0:
@@ -658,6 +660,33 @@ class HqpSolver:
                 x = x + Z @ ans.v
         self._last_shortcuts = n_short
         return x, solve_time, ranks, n_qp, n_pol
+
+    def _freeze(
+        self, lev: _Level, rows: NDArray[np.intp], frozen: _Frozen, x: FloatArray, Z: FloatArray
+    ) -> FloatArray:
+        """Freeze a level's inequality rows for the levels below; return the new basis ``Z``.
+
+        A row with ``lower == upper`` is an equality in all but name (its violation is
+        ``|c x - l|``, a strictly convex function of ``c x``, so ``c x`` is the same at every
+        minimizer of the level, as ``A x`` is): it is frozen exactly, by taking its direction out
+        of ``Z``, as the level's equalities are. Frozen as a two-sided row with a band instead, it
+        left the levels below a sliver one band wide, on which DAQP could fail. The other rows
+        join the frozen rows (see the module docstring)."""
+        l, u = lev.l[rows], lev.u[rows]
+        pinned = (l == u) & np.isfinite(l)
+        if not pinned.any():
+            frozen.add(lev.C[rows], l, u, x, self.preset.band)
+            return Z
+        loose = ~pinned
+        if loose.any():
+            frozen.add(lev.C[rows[loose]], l[loose], u[loose], x, self.preset.band)
+        if Z.shape[1] == 0:
+            return Z
+        Cp = lev.C[rows[pinned]]
+        _, S, Vt = np.linalg.svd(Cp @ Z, full_matrices=True)
+        thr = self.rank_tol * float(np.linalg.norm(Cp))
+        rank = int(np.count_nonzero(max(thr, 1e-300) < S))
+        return Z @ Vt[rank:].T
 
     def _level_qp(
         self,
