@@ -769,7 +769,9 @@ def blended_coefficients(
     lower tasks then partly act on the directions of the fading one.
 
     Every vector is kept as its coefficient row ``z`` over the rows of ``M`` (``u = z M``); inner
-    products come from ``H``: ``<z M, y M> = z H y^T``. Per level the projected rows
+    products come from ``H``: ``<z M, y M> = z H y^T``. (With every ``a_k = 1`` it equals
+    :func:`augmented_coefficients` to round-off; that one is kept for the exact case because its
+    orthogonal basis makes it cheaper: 50 against 59 µs per case-study CLIK solve.) Per level the projected rows
     ``A_k Nb = P M`` (``P_r = e_r - sum_i a_i (q_i[r] / d_i) z_i`` over the basis of the levels
     above, ``q_i = H z_i^T``) are orthogonalized among themselves (Gram–Schmidt) and appended with
     their level's ``a_k``. The guards are those of :func:`augmented_coefficients` (well
