@@ -315,6 +315,12 @@ def test_spatial_model_run(tmp_path: Path) -> None:
     geo = plots.hand_geometry(model, x0)
     assert geo.outline is None and geo.tips.shape == (2, 3)
     np.testing.assert_allclose(geo.object_origin, model.evaluate(x0).contacts[0].o_o, atol=1e-12)
+    # the ball is drawn at the object pose: every wire point is 0.4 from the placed centre
+    assert geo.wireframe
+    R, o = geo.object_rotation, geo.object_origin
+    centre = R @ np.array([0.1, 0.0, -0.1]) + o
+    for line in geo.wireframe:
+        np.testing.assert_allclose(np.linalg.norm(line - centre, axis=1), 0.4, atol=1e-12)
     coords = plots.contact_coordinates(history, model)
     assert [c.label for c in coords] == ["u_c0", "v_c0", "u_c1", "v_c1"]
     assert [c.varying for c in coords] == [True, True, False, False]
@@ -322,3 +328,15 @@ def test_spatial_model_run(tmp_path: Path) -> None:
         if p.suffix == ".png":
             _check_png(p)
     assert _check_gif(tmp_path / "motion.gif") == 4
+
+
+def test_surface_wireframe_of_bounded_and_unbounded_charts() -> None:
+    from dexik.kinematics.surface import Plane
+
+    bounded = Plane(bounds=((-1.0, -2.0), (1.0, 2.0)))
+    lines = plots.surface_wireframe(bounded, lines=4, samples=5)
+    assert len(lines) == 8
+    pts = np.vstack(lines)
+    assert np.allclose(pts[:, 2], 0.0)
+    assert pts[:, 0].min() == pytest.approx(-1.0) and pts[:, 1].max() == pytest.approx(2.0)
+    assert plots.surface_wireframe(Plane()) == []  # unbounded: nothing to draw

@@ -39,7 +39,7 @@ from __future__ import annotations
 import logging
 import math
 from collections.abc import Callable, Iterable, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, cast
 
@@ -55,7 +55,7 @@ from PIL import Image
 
 from dexik.exceptions import ModelError
 from dexik.kinematics.grasp import GraspModel
-from dexik.kinematics.surface import PlanarCircle, PlanarLine, Plane, Surface
+from dexik.kinematics.surface import PlanarCircle, PlanarLine, Plane, Sphere, Surface
 from dexik.simulate import TimeHistory
 from dexik.tasks.activation import Constant, GainLaw, Saturating
 from dexik.trajectory import Trajectory
@@ -181,6 +181,36 @@ def _surface_samples(surface: Surface) -> FloatArray | None:
     return np.array([surface.point(np.array([u])) for u in np.linspace(lo, hi, count)])
 
 
+def surface_wireframe(surface: Surface, lines: int = 8, samples: int = 25) -> list[FloatArray]:
+    """Polylines (k, 3) of a spatial surface in the object frame, for the snapshots.
+
+    A :class:`~dexik.kinematics.surface.Sphere` is drawn whole (meridians and parallels, whatever
+    its chart bounds: the object is the ball); another surface with finite chart bounds as the
+    lines of its chart grid, ``c(u, v_j)`` and ``c(u_i, v)``; an unbounded one not at all."""
+    if isinstance(surface, Sphere):
+        lon = np.linspace(-math.pi, math.pi, 2 * samples)
+        lat = np.linspace(-math.pi / 2, math.pi / 2, samples)
+        out = []
+        for u in np.linspace(-math.pi, math.pi, lines, endpoint=False):
+            out.append(np.array([surface.point(np.array([u, v])) for v in lat]))
+        for v in np.linspace(-math.pi / 2, math.pi / 2, lines // 2 + 2)[1:-1]:
+            out.append(np.array([surface.point(np.array([u, v])) for u in lon]))
+        return out
+    lo, hi = np.asarray(surface.lower, dtype=float), np.asarray(surface.upper, dtype=float)
+    if lo.size != 2 or not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):
+        return []
+    us, vs = np.linspace(lo[0], hi[0], samples), np.linspace(lo[1], hi[1], samples)
+    out = [
+        np.array([surface.point(np.array([u, v])) for v in vs])
+        for u in np.linspace(lo[0], hi[0], lines)
+    ]
+    out += [
+        np.array([surface.point(np.array([u, v])) for u in us])
+        for v in np.linspace(lo[1], hi[1], lines)
+    ]
+    return out
+
+
 def object_outline(model: GraspModel) -> FloatArray:
     """The object's outline in the object frame, a closed polygon (k, 2) (planar models).
 
@@ -220,10 +250,12 @@ class HandGeometry:
     object_origin: FloatArray
     object_rotation: FloatArray
     outline: FloatArray | None
+    #: spatial: the object's contact surfaces as polylines, placed at the object pose
+    wireframe: list[FloatArray] = field(default_factory=list)
 
     def points(self) -> FloatArray:
         """Every point drawn (for the axis limits)."""
-        parts = [*self.links, self.tips, self.object_origin.reshape(1, -1)]
+        parts = [*self.links, self.tips, self.object_origin.reshape(1, -1), *self.wireframe]
         if self.outline is not None:
             parts.append(self.outline)
         return np.vstack(parts)
@@ -264,9 +296,17 @@ def hand_geometry(
     tips = np.array([kin.frame_transforms[c.frame][:d, 3] for c in model.contacts])
     origin, R = _object_pose_through(model, kin.frame_transforms, x)
     placed = None
+    wire: list[FloatArray] = []
     if model.planar:
         shape = object_outline(model) if outline is None else np.asarray(outline, dtype=float)
         placed = shape @ R.T + origin
+    else:
+        seen: set[int] = set()
+        for c in model.contacts:
+            if id(c.surface) in seen:
+                continue
+            seen.add(id(c.surface))
+            wire += [line @ R.T + origin for line in surface_wireframe(c.surface)]
     return HandGeometry(
         links=links,
         link_names=names,
@@ -275,6 +315,7 @@ def hand_geometry(
         object_origin=origin,
         object_rotation=R,
         outline=placed,
+        wireframe=wire,
     )
 
 
@@ -469,6 +510,9 @@ def _draw_spatial(ax: Any, geo: HandGeometry, scale: float) -> list[Any]:
         end = o + 0.15 * scale * geo.object_rotation[:, k]
         (axis,) = ax.plot([o[0], end[0]], [o[1], end[1]], [o[2], end[2]], color=color, lw=1.5)
         artists.append(axis)
+    for line in geo.wireframe:  # last: the callers take the legend from the first artists
+        (w,) = ax.plot(line[:, 0], line[:, 1], line[:, 2], color="0.6", lw=0.6, alpha=0.7)
+        artists.append(w)
     return artists
 
 
