@@ -243,6 +243,37 @@ def test_a_failure_mid_run_keeps_the_time_series_up_to_it(tmp_path: Path, monkey
     assert not list(out.glob("*.partial"))
 
 
+def test_a_defect_mid_run_is_one_line_and_its_traceback_is_kept(
+    tmp_path: Path, monkeypatch, capsys
+) -> None:
+    """An exception that is not a dexik error (a bug) at step k: the run stops with k valid rows,
+    stderr carries one line per message and no traceback, failure.txt keeps the traceback."""
+    from dexik import simulate as sim
+
+    calls = {"n": 0}
+    real_step = sim.Controller.step
+
+    def buggy(self, x, t, dt, *, commit=True):
+        calls["n"] += 1
+        if calls["n"] == 31:
+            raise ValueError("operands could not be broadcast together")
+        return real_step(self, x, t, dt, commit=commit)
+
+    monkeypatch.setattr(sim.Controller, "step", buggy)
+    out = tmp_path / "run"
+    cfg = str(ROOT / "configs" / "bar_clik_primary.yaml")
+    code = main(["run", cfg, "--out", str(out), "--no-figures", "--set", "simulation.dt=0.01"])
+    assert code == 1
+    err = capsys.readouterr().err
+    assert "Traceback" not in err and "ValueError: operands could not be broadcast" in err
+    assert len((out / "timeseries.csv").read_text().splitlines()) == 1 + 31
+    failure = (out / "failure.txt").read_text()
+    assert failure.startswith("t = 0.3: ValueError: operands could not be broadcast")
+    assert "Traceback (most recent call last)" in failure and "in buggy" in failure
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert "ValueError" in metrics["failure"] and "traceback" not in metrics
+
+
 @pytest.mark.parametrize("config", ["bar_clik_secondary.yaml", "bar_hqp.yaml"])
 def test_two_runs_write_byte_identical_results(tmp_path: Path, config: str) -> None:
     """Nothing but the wall-clock figures depends on the run: timeseries.csv, metrics.json and
@@ -264,3 +295,21 @@ def test_two_runs_write_byte_identical_results(tmp_path: Path, config: str) -> N
     assert main(args) == 0
     inline = json.loads((out / "metrics.json").read_text())
     assert set(inline["timing"]) == {"step_median_us", "step_p95_us", "total_s"}
+
+
+def test_an_internal_error_outside_the_run_is_one_line(monkeypatch, capsys) -> None:
+    import dexik.config.build as build
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("unexpected state")
+
+    monkeypatch.setattr(build, "load_experiment", broken)
+    code = main(["run", str(ROOT / "configs" / "bar_clik_primary.yaml"), "--no-figures"])
+    err = capsys.readouterr().err
+    assert code == 1 and "Traceback" not in err
+    assert err.strip() == (
+        "dexik: internal error: RuntimeError: unexpected state (a bug: please report it; "
+        "-v shows the traceback)"
+    )
+    with pytest.raises(RuntimeError, match="unexpected state"):
+        main(["-v", "run", str(ROOT / "configs" / "bar_clik_primary.yaml"), "--no-figures"])

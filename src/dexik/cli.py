@@ -301,6 +301,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     except OSError as exc:
         print(f"dexik: {exc}", file=sys.stderr)
         return 1
+    except Exception as exc:  # a defect: one line, the traceback only on request
+        if args.verbose:
+            raise
+        print(
+            f"dexik: internal error: {type(exc).__name__}: {exc} (a bug: please report it; "
+            "-v shows the traceback)",
+            file=sys.stderr,
+        )
+        return 1
 
 
 if __name__ == "__main__":  # pragma: no cover

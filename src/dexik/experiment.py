@@ -17,6 +17,8 @@ Files written by :func:`run_experiment` into ``out_dir``:
 - ``timing.json``: the wall-clock figures, ``step_median_us``, ``step_p95_us``, ``total_s``
   (also under ``timing`` in ``metrics.json`` with ``outputs.timing: inline``; the metrics dict
   :func:`run_experiment` returns always has them under ``timing``);
+- ``failure.txt`` when a step raised an exception that is not a dexik error (a defect): the
+  reason and its traceback;
 - the figures (``plots.plot_run``), unless disabled.
 """
 
@@ -208,6 +210,9 @@ def run_experiment(
     metrics["dt"] = exp.dt
     metrics["duration"] = exp.duration
     if out is not None:
+        trace = history.extra.get("traceback")
+        if isinstance(trace, str):
+            (out / "failure.txt").write_text(f"{history.failure}\n\n{trace}")
         if exp.timing == "inline":
             write_json(out / "metrics.json", metrics)
         else:

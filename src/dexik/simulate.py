@@ -14,6 +14,7 @@ from __future__ import annotations
 import logging
 import math
 import time
+import traceback
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Protocol
@@ -243,7 +244,9 @@ def simulate(
 
     Nothing is lost on failure: an error in a step (any exception, a non-finite state) or an
     interrupt (Ctrl-C) ends the run with status ``failed`` / ``interrupted`` on that row, the
-    reason in ``history.failure``, and every row before it kept.
+    reason in ``history.failure``, and every row before it kept. An exception that is not a
+    :class:`~dexik.exceptions.DexikError` (a defect) is logged in one line, its traceback kept in
+    ``history.extra["traceback"]``.
     """
     if not (math.isfinite(dt) and dt > 0):
         raise ModelError(f"simulate: dt = {dt} must be finite and > 0")
@@ -257,6 +260,7 @@ def simulate(
     rec = Recorder(model, signals)
     controller.reset()
     failure: str | None = None
+    trace: str | None = None
     method = backend = ""
     for k in range(steps + 1):
         t = k * dt
@@ -274,7 +278,10 @@ def simulate(
         except Exception as exc:  # every failure is recorded, never lost
             failure = f"t = {t:.6g}: {type(exc).__name__}: {exc}"
             if not isinstance(exc, DexikError):
-                log.exception("unexpected error at step %d", k)
+                # a defect, not an input error: one line here, the traceback kept with the run
+                trace = traceback.format_exc()
+                log.error("unexpected error at step %d: %s (traceback kept)", k, failure)
+                log.debug("%s", trace)
             else:
                 log.error("simulation stopped at step %d: %s", k, failure)
             rec.step("failed", None, time.perf_counter() - t0)
@@ -293,7 +300,10 @@ def simulate(
         x = x_next
         if progress is not None:
             progress(k + 1, steps)
-    return rec.history(failure, method, backend)
+    history = rec.history(failure, method, backend)
+    if trace is not None:
+        history.extra["traceback"] = trace
+    return history
 
 
 def _integrate(

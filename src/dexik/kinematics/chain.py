@@ -299,9 +299,12 @@ class Hand:
                 parents = [self._parent_ext[k] for k in g]
                 if all(p == n for p in parents):
                     plan.append((start, end, -1))
-                elif d > 0 and len(g) == len(groups[d - 1]) and [
-                    pos[p] if p != n else -1 for p in parents
-                ] == list(range(start - len(g), start)):
+                elif (
+                    d > 0
+                    and len(g) == len(groups[d - 1])
+                    and [pos[p] if p != n else -1 for p in parents]
+                    == list(range(start - len(g), start))
+                ):
                     plan.append((start, end, start - len(g)))
                 else:
                     ok = False
