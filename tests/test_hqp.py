@@ -499,3 +499,24 @@ def test_unconstrained_first_shortcut_changes_nothing():
         np.testing.assert_allclose(res.velocity, x_ref, atol=1e-9)
         shortcuts += HqpSolver().solve(to_rows(levels)).info["unconstrained_steps"]
     assert shortcuts > 0
+
+
+@pytest.mark.parametrize("m", [5, 70])  # the report's small (Python floats) and numpy branches
+def test_inequality_reports_name_active_and_relaxed_rows(m):
+    rng = np.random.default_rng(m)
+    n = 4
+    C = rng.standard_normal((m, n))
+    lo = rng.uniform(-1.0, 0.0, m)
+    hi = lo + rng.uniform(0.0, 1.0, m)
+    hi[::7] = np.inf
+    level = LevelRows((TaskRows("box", C, kind="inequality", lower=lo, upper=hi),), "box")
+    res = HqpSolver().solve([level])
+    x = res.velocity
+    cx = C @ x
+    w = np.maximum(0.0, np.maximum(lo - cx, cx - hi))
+    tol = 1e-8 * (1.0 + np.abs(cx))
+    rep = res.levels[0]
+    assert rep.inequality_violation == pytest.approx(np.linalg.norm(w), abs=1e-12)
+    assert rep.relaxed_rows == tuple(np.flatnonzero(w > tol).tolist())
+    assert rep.active_rows == tuple(np.flatnonzero((cx <= lo + tol) | (cx >= hi - tol)).tolist())
+    assert len(rep.active_rows) > 0

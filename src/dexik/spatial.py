@@ -123,18 +123,26 @@ def wrap_angle(a: float) -> float:
     return w - math.pi
 
 
+def rotation_angle(R: FloatArray) -> float:
+    """Angle in [0, pi] of a rotation matrix, ``atan2(||vee(R - R^T)|| / 2, (tr R - 1) / 2)``:
+    accurate at every angle, where ``acos`` of the trace turns round-off into errors of ~1e-8 rad
+    near 0 and growing like ``1/(pi - angle)^2`` near pi."""
+    c = 0.5 * (float(np.trace(R)) - 1.0)
+    s = 0.5 * math.sqrt(
+        (R[2, 1] - R[1, 2]) ** 2 + (R[0, 2] - R[2, 0]) ** 2 + (R[1, 0] - R[0, 1]) ** 2
+    )
+    return math.atan2(s, c)
+
+
 def rotation_log(R: FloatArray) -> FloatArray:
     """Axis-angle vector ``angle * axis`` of a rotation matrix (the SO(3) logarithm).
 
     Accurate near the identity (first-order series) and near ``angle = pi`` (axis from the
     symmetric part).
     """
-    c = 0.5 * (float(np.trace(R)) - 1.0)
-    cos_a = min(1.0, max(-1.0, c))
+    cos_a = min(1.0, max(-1.0, 0.5 * (float(np.trace(R)) - 1.0)))
     w = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
-    # atan2 of sin (= ||w|| / 2) and cos: accurate at every angle, where acos of the trace
-    # turns round-off into errors growing like 1/(pi - angle)^2 near pi
-    angle = math.atan2(0.5 * float(np.linalg.norm(w)), c)
+    angle = rotation_angle(R)
     if angle < 1e-6:
         return 0.5 * w * (1.0 + angle * angle / 6.0)
     if math.pi - angle < 0.1:  # w / sin(angle) loses digits as sin -> 0

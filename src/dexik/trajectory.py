@@ -53,6 +53,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from dexik.exceptions import NumericalError, TaskError
+from dexik.spatial import rotation_angle
 
 logger = logging.getLogger(__name__)
 
@@ -178,19 +179,9 @@ def _skew(w: FloatArray) -> FloatArray:
     return np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
 
 
-def _rotation_angle(R: FloatArray) -> float:
-    """Angle in [0, pi] of a rotation matrix: ``atan2(||vee(R - R^T)||/2, (tr R - 1)/2)``,
-    accurate near 0 (where ``acos`` of the trace turns round-off into ~1e-8 rad) and near pi."""
-    c = (float(np.trace(R)) - 1.0) / 2.0
-    s = 0.5 * math.sqrt(
-        (R[2, 1] - R[1, 2]) ** 2 + (R[0, 2] - R[2, 0]) ** 2 + (R[1, 0] - R[0, 1]) ** 2
-    )
-    return math.atan2(s, c)
-
-
 def _rotation_log(R: FloatArray) -> tuple[FloatArray, float]:
     """Unit axis ``k`` and angle ``theta`` with ``R = exp(theta [k]x)``, for ``theta < pi``."""
-    theta = _rotation_angle(R)
+    theta = rotation_angle(R)
     vee = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
     norm = float(np.linalg.norm(vee))
     if norm < 1e-15:
@@ -831,7 +822,7 @@ class Trajectory:
                 bp, bR, _ = comp.evaluate(0.0)
                 if cur_p is not None and cur_R is not None:
                     dpos = float(np.linalg.norm(bp - cur_p))
-                    dang = _rotation_angle(cur_R.T @ bR)
+                    dang = rotation_angle(cur_R.T @ bR)
                     if dpos > self.tol or dang > self.tol:
                         raise self._gap_error(
                             i, dpos, dang, f"{_fmt(cur_p)} (and R)", f"{_fmt(bp)} (and R)"

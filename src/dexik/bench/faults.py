@@ -135,15 +135,16 @@ FAULTS: tuple[Fault, ...] = (
 
 
 @contextlib.contextmanager
-def _injected(kind: str | None) -> Iterator[None]:
-    """Replace the backend call of every level QP (``qp_backends._solve_once``) by a faulty one."""
+def _injected(kind: str | None, healthy: frozenset[str] = frozenset()) -> Iterator[None]:
+    """Replace the backend call of every level QP (``qp_backends._solve_once``) by a faulty one,
+    except for the backends named in ``healthy``."""
     if kind is None:
         yield
         return
     original = qp_backends._solve_once
 
     def faulty(qp: qp_backends.LevelQP, preset: qp_backends.BackendPreset) -> qp_backends.QPAnswer:
-        if preset.name in _HEALTHY:
+        if preset.name in healthy:
             return original(qp, preset)
         if kind == "no-answer":
             return qp_backends.QPAnswer(None, None, "failed (injected)", 0.0)
@@ -173,9 +174,6 @@ def _injected(kind: str | None) -> Iterator[None]:
         qp_backends._solve_once = original
         daqp.solve = original_hierarchical
 
-
-#: backends left healthy by the injection (the chain's fallback)
-_HEALTHY: set[str] = set()
 
 _CHAIN_FALLBACK = "clarabel"
 
@@ -221,12 +219,10 @@ def observe(fault: Fault, resolution: str) -> str:
     """Run ``resolution`` on ``fault`` and describe what happened."""
     levels = fault.levels()
     solver = _solver(resolution)
-    if resolution == "chain":
-        _HEALTHY.add(_CHAIN_FALLBACK)
-    if resolution == "daqp-hierarchical":
-        _HEALTHY.add("default")  # the cascade that certifies its relaxed answers
+    # left healthy: the chain's fallback, and the cascade that certifies daqp-hierarchical
+    healthy = {"chain": frozenset({_CHAIN_FALLBACK}), "daqp-hierarchical": frozenset({"default"})}
     try:
-        with _injected(fault.inject):
+        with _injected(fault.inject, healthy.get(resolution, frozenset())):
             result: StepResult = solver.solve(levels)  # type: ignore[attr-defined]
     except NumericalError as exc:
         return f"NumericalError before solving ({_named(str(exc), levels)})"
@@ -239,8 +235,6 @@ def observe(fault: Fault, resolution: str) -> str:
         return f"TaskError ({_named(msg, levels)})"
     except DexikError as exc:  # pragma: no cover - no other class expected
         return f"{type(exc).__name__}"
-    finally:
-        _HEALTHY.clear()
     if not np.all(np.isfinite(result.velocity)):
         return "non-finite velocity returned (defect)"
     relaxed = [lvl.name for lvl in result.levels if lvl.relaxed_rows]

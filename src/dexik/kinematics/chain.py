@@ -269,31 +269,20 @@ class Hand:
         self._Oa = (O @ a[:, :, None])[:, :, 0]
         # parents indexed in an extended array whose last entry (index n) is the base
         self._parent_ext = [n if p < 0 else int(p) for p in self.parent_index.tolist()]
-        # joints grouped by depth in the tree (parents before children: one batched product
-        # per depth instead of one per joint); kept only when it saves products
+        # depth-major layout of the joints, when every depth's parents are the base or the
+        # previous depth in the same order (serial fingers on one base: every hand we load):
+        # one slice product per depth instead of one product per joint, no gathers
         depth = [0] * n
         for k, parent in enumerate(self.parent_index.tolist()):
             depth[k] = 0 if parent < 0 else depth[parent] + 1
         groups = [[k for k in range(n) if depth[k] == d] for d in range(max(depth, default=-1) + 1)]
-        self._depth_groups: list[tuple[NDArray[np.intp], NDArray[np.intp]]] | None = None
         self._depth_slices: tuple[NDArray[np.intp], NDArray[np.intp], list[tuple[int, int, int]]]
         self._depth_slices = (np.zeros(0, dtype=np.intp), np.zeros(0, dtype=np.intp), [])
         if n and len(groups) < n:
-            self._depth_groups = [
-                (
-                    np.array(g, dtype=np.intp),
-                    np.array([self._parent_ext[k] for k in g], dtype=np.intp),
-                )
-                for g in groups
-            ]
-            # the same in a depth-major layout, when every group's parents are the base or the
-            # previous group in the same order (serial fingers on one base: every hand we
-            # load): one slice product per depth, no gathers
             order = [k for g in groups for k in g]
             pos = {k: i for i, k in enumerate(order)}
             plan: list[tuple[int, int, int]] = []  # (start, end, parent start or -1: base)
             start = 0
-            ok = True
             for d, g in enumerate(groups):
                 end = start + len(g)
                 parents = [self._parent_ext[k] for k in g]
@@ -306,11 +295,11 @@ class Hand:
                     == list(range(start - len(g), start))
                 ):
                     plan.append((start, end, start - len(g)))
-                else:
-                    ok = False
+                else:  # a branching tree: one product per joint
+                    plan = []
                     break
                 start = end
-            if ok:
+            if plan:
                 perm = np.array(order, dtype=np.intp)
                 self._depth_slices = (perm, np.argsort(perm), plan)
         self._frame_parent_ext = np.array(
@@ -423,9 +412,6 @@ class Hand:
                 else:
                     matmul(Tp[parent : parent + end - start], Lp[start:end], out=Tp[start:end])
             T[:n] = Tp[inverse]
-        elif self._depth_groups is not None:
-            for children, parents in self._depth_groups:
-                T[children] = T[parents] @ L[children]
         else:
             for k, parent in enumerate(self._parent_ext):
                 matmul(T[parent], L[k], out=T[k])

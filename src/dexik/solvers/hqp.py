@@ -179,6 +179,18 @@ def _no_rows_matrix(n: int) -> FloatArray:
     return M
 
 
+def _bounds(task: TaskRows) -> tuple[FloatArray, FloatArray]:
+    """An inequality task's bounds (``+-inf`` where absent); TaskError if lower > upper."""
+    lo = np.asarray(task.lower_or_inf(), dtype=float)
+    hi = np.asarray(task.upper_or_inf(), dtype=float)
+    if (lo > hi).any():
+        i = int(np.flatnonzero(lo > hi)[0])
+        raise TaskError(
+            f"task {task.name!r}: lower bound {lo[i]} above upper bound {hi[i]} in row {i}"
+        )
+    return lo, hi
+
+
 def _assemble_one(task: TaskRows, name: str, n: int) -> _Level:
     """:func:`_assemble` of a level holding one active task of weight 1: its arrays as they are
     (no stacking, no scaling), validated as the general path does."""
@@ -199,13 +211,7 @@ def _assemble_one(task: TaskRows, name: str, n: int) -> _Level:
             _NO_ROWS,
             np.zeros(0, dtype=bool),
         )
-    lo = np.asarray(task.lower_or_inf(), dtype=float)
-    hi = np.asarray(task.upper_or_inf(), dtype=float)
-    if (lo > hi).any():
-        i = int(np.flatnonzero(lo > hi)[0])
-        raise TaskError(
-            f"task {task.name!r}: lower bound {lo[i]} above upper bound {hi[i]} in row {i}"
-        )
+    lo, hi = _bounds(task)
     return _Level(
         name,
         (task.name,),
@@ -245,14 +251,7 @@ def _assemble(level: LevelRows, index: int, n: int) -> _Level:
             b_parts.append(sw * task.target)
             eq_pos.extend(range(row, row + m))
         else:
-            lo = np.asarray(task.lower_or_inf(), dtype=float)
-            hi = np.asarray(task.upper_or_inf(), dtype=float)
-            bad = np.flatnonzero(lo > hi)
-            if bad.size:
-                i = int(bad[0])
-                raise TaskError(
-                    f"task {task.name!r}: lower bound {lo[i]} above upper bound {hi[i]} in row {i}"
-                )
+            lo, hi = _bounds(task)
             C_parts.append(sw * J)
             l_parts.append(sw * lo)
             u_parts.append(sw * hi)

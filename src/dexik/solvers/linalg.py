@@ -643,6 +643,17 @@ def small_spd_solve(
     return w, tr
 
 
+def _projected_rows_resolved(m: int, det: float, tr: float, frob2: float, cut: float) -> bool:
+    """Whether the SVD would keep every row of a level's projected rows ``B`` (m rows, Gram
+    determinant ``det`` = product of the Gram–Schmidt pivots, trace ``tr``), with a margin: one
+    row ``s_min(B)² = det``; two ``s_min(B)² >= det / tr`` (and the cond bound of
+    :func:`small_spd_solve`); ``cut = 4 rcond²`` against ``||A_k||_F² = frob2``. More rows: not
+    handled (False)."""
+    if m == 1:
+        return det > cut * frob2
+    return m == 2 and det > cut * frob2 * tr and tr * tr <= GRAM_COND2_MAX * det
+
+
 def augmented_coefficients(
     H: Sequence[Sequence[float]],
     G: Sequence[Sequence[float]],
@@ -732,13 +743,7 @@ def augmented_coefficients(
                 return None
             det *= d
             basis.append((R, q, d))
-        # the level's projected rows B, with Gram matrix g (det = prod d, tr): for one row
-        # s_min(B)² = d; for two tr g^-1 = tr / det, s_min(B)² >= det / tr (cond bound as in
-        # small_spd_solve); more rows: not handled here
-        if m == 1:
-            if not det > cut * frob2:
-                return None
-        elif m > 2 or not (det > cut * frob2 * tr and tr * tr <= GRAM_COND2_MAX * det):
+        if not _projected_rows_resolved(m, det, tr, frob2, cut):
             return None
         start = end
     return coef, ranks
@@ -836,10 +841,7 @@ def blended_coefficients(
                 return None
             det *= d
             mine.append((z, qz, d))
-        if m == 1:
-            if not det > cut * frob2:
-                return None
-        elif m > 2 or not (det > cut * frob2 * tr and tr * tr <= GRAM_COND2_MAX * det):
+        if not _projected_rows_resolved(m, det, tr, frob2, cut):
             return None
         if a_k > 0.0:
             basis.extend((z, qz, d, a_k) for z, qz, d in mine)

@@ -427,13 +427,7 @@ class ClikSolver:
                     return None  # the per-block (decentralized) form: the reference's
                 start = row
                 row += J.shape[0]
-                if continuous and solved:
-                    a = t.activation
-                    if not 0.0 <= a <= 1.0:
-                        return None  # the reference raises
-                    alphas.append(a)
-                else:
-                    alphas.append(1.0)
+                alphas.append(t.activation if continuous and solved else 1.0)
                 solved.append((index, (t.name,), start, row, t.blocks))
                 continue
             active: list[TaskRows] = []
@@ -466,15 +460,10 @@ class ClikSolver:
                     t_parts.append(w * t.target)
                 row += t.J.shape[0]
             blocks = active[0].blocks if len(active) == 1 else None
-            if continuous and solved:
-                a = min(t.activation for t in active)
-                if not 0.0 <= a <= 1.0:
-                    return None
-                alphas.append(a)
-            else:
-                alphas.append(1.0)
+            alphas.append(min(t.activation for t in active) if continuous and solved else 1.0)
             solved.append((index, tuple(t.name for t in active), start, row, blocks))
-        if not solved:
+        if not solved or not all(0.0 <= a <= 1.0 for a in alphas):  # NaN included
+            return None  # the reference raises on a bad activation
             return None
         J_all = np.concatenate(J_parts) if len(J_parts) > 1 else J_parts[0]
         t_all = np.concatenate(t_parts) if len(t_parts) > 1 else t_parts[0]
