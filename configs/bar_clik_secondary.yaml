@@ -4,7 +4,7 @@
 name: bar_clik_secondary
 description: Bimanual bar, CLIK pseudo-inverse with secondary tasks a > b > c (augmented projection, eq. 13)
 
-include: parts/bar.yaml  # the case study's grasp (system) and the object's path (trajectory)
+include: parts/bar.yaml  # the case study: grasp, object path, time grid, signals, figures
 
 levels:
   - name: main
@@ -44,27 +44,3 @@ resolution:
   # the projector of c continuously as its gain leaves 0 at d = 0.40 (with "binary" it switches
   # on and off every few steps there, and dt = 10 ms and 1 ms disagree by 1.5e-2; see README)
   activation: continuous
-
-simulation:
-  dt: 0.001
-  duration: 44.0
-  integrator: euler
-
-signals:
-  q3: {qA3: 1.0}
-  d13: {xi_3: 1.0, xi_1: -1.0}
-  xi1: {xi_1: 1.0}
-  xi3: {xi_3: 1.0}
-outputs:
-  # the paper's Figs. 7 and 8: one signal each, with its limit and threshold lines
-  signal_figures:
-    - file: fig7_q3.png
-      signal: q3
-      title: Fig. 7 — joint 3 of gripper A (task a, joint limit)
-      ylabel: q3 [rad]
-      references: [{value: pi/2, label: limit π/2}]
-    - file: fig8_d13.png
-      signal: d13
-      title: Fig. 8 — signed distance of tips 1 and 3 (task b)
-      ylabel: d13 = ξ3 − ξ1 [m]
-      references: [{value: 0.3, label: threshold 0.3 m}, {value: 0.0, label: tips coincide}]

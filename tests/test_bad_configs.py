@@ -71,7 +71,7 @@ _NUMBER_OR_EXPR = "or an arithmetic expression such as 'pi/2 - 0.1'"
 EXPECTED: dict[str, Expect] = {
     # -- YAML syntax (the key is where the parser was when it gave up) ---------------------
     "syntax_bad_indentation": E(
-        C, 87, 12, "simulation", "mapping values are not allowed here", "fix the indentation"
+        C, 64, 12, "simulation", "mapping values are not allowed here", "fix the indentation"
     ),
     "syntax_unclosed_bracket": E(
         C,
@@ -83,14 +83,14 @@ EXPECTED: dict[str, Expect] = {
     ),
     "syntax_unclosed_brace_at_end": E(
         C,
-        95,
+        106,
         1,
-        "signals.xi3",
+        "resolution",
         "expected ',' or '}', but got '<stream end>'",
-        "flow mapping started at line 94, column 8",
+        "flow mapping started at line 105, column 13",
     ),
     "syntax_tab_indentation": E(
-        C, 87, 1, "simulation", "found character '\\t'", "indent with spaces"
+        C, 64, 1, "simulation", "found character '\\t'", "indent with spaces"
     ),
     "syntax_unquoted_colon": E(
         C, 10, 26, None, "mapping values are not allowed here", "quote the value"
@@ -104,7 +104,7 @@ EXPECTED: dict[str, Expect] = {
         "flow mapping started at line 29, column 7",
     ),
     "syntax_second_document": E(
-        C, 95, 1, None, "expected a single YAML document", "remove the '---' separator"
+        C, 72, 1, None, "expected a single YAML document", "remove the '---' separator"
     ),
     "syntax_yaml11_directive": E(
         C, 10, 1, None, "unsupported %YAML 1.1 directive", "dexik reads YAML 1.2 only"
@@ -113,17 +113,17 @@ EXPECTED: dict[str, Expect] = {
     # -- duplicate keys ---------------------------------------------------------------------
     "duplicate_key_block": E(
         C,
-        87,
+        64,
         3,
         "simulation.dt",
-        "duplicate key 'dt': first defined at line 86, column 3, again at line 87, column 3",
+        "duplicate key 'dt': first defined at line 63, column 3, again at line 64, column 3",
     ),
     "duplicate_key_flow": E(
         C,
-        71,
+        95,
         103,
         "levels[2].tasks[0].upper",
-        "duplicate key 'upper': first defined at line 71, column 78",
+        "duplicate key 'upper': first defined at line 95, column 78",
     ),
     "duplicate_joint_initial": E(
         C,
@@ -134,11 +134,11 @@ EXPECTED: dict[str, Expect] = {
     ),
     # -- unknown and misspelt keys ------------------------------------------------------------
     "misspelt_top_level_key": E(
-        V, 85, 1, "simulaton", "unknown key 'simulaton'", "did you mean 'simulation'?"
+        V, 62, 1, "simulaton", "unknown key 'simulaton'", "did you mean 'simulation'?"
     ),
     "misspelt_backend_key": E(
         V,
-        83,
+        107,
         3,
         "resolution.bakend",
         "unknown key 'bakend'",
@@ -147,7 +147,7 @@ EXPECTED: dict[str, Expect] = {
     ),
     "misspelt_task_key": E(
         V,
-        67,
+        91,
         9,
         "levels[1].tasks[0].varaible",
         "unknown key 'varaible'",
@@ -155,7 +155,7 @@ EXPECTED: dict[str, Expect] = {
     ),
     "unknown_key": E(
         V,
-        89,
+        66,
         3,
         "simulation.steps",
         "unknown key 'steps'",
@@ -163,7 +163,7 @@ EXPECTED: dict[str, Expect] = {
     ),
     "dedented_key": E(
         V,
-        88,
+        65,
         1,
         "integrator",
         "unknown key 'integrator'",
@@ -171,7 +171,7 @@ EXPECTED: dict[str, Expect] = {
     ),
     "wrong_variant_key": E(
         V,
-        92,
+        116,
         3,
         "resolution.backend",
         "unknown key 'backend'",
@@ -180,7 +180,7 @@ EXPECTED: dict[str, Expect] = {
     # -- unknown names ------------------------------------------------------------------------
     "unknown_backend": E(
         C,
-        83,
+        107,
         3,
         "resolution.backend",
         "unknown QP backend 'osqpp'",
@@ -188,7 +188,7 @@ EXPECTED: dict[str, Expect] = {
     ),
     "unknown_fallback_backend": E(
         C,
-        84,
+        108,
         14,
         "resolution.fallback[0]",
         "unknown QP backend 'clik-pinvv'",
@@ -196,7 +196,7 @@ EXPECTED: dict[str, Expect] = {
     ),
     "unknown_method": E(
         V,
-        82,
+        106,
         11,
         "resolution.method",
         "expected one of 'clik', 'hqp', got 'qp'",
@@ -204,7 +204,7 @@ EXPECTED: dict[str, Expect] = {
     ),
     "unknown_integrator": E(
         V,
-        88,
+        65,
         15,
         "simulation.integrator",
         "expected one of 'euler', 'rk4', got 'rk45'",
@@ -220,7 +220,7 @@ EXPECTED: dict[str, Expect] = {
     ),
     "unknown_task_type": E(
         V,
-        65,
+        89,
         15,
         "levels[1].tasks[0].type",
         "got 'joint_limits'",
@@ -252,7 +252,7 @@ EXPECTED: dict[str, Expect] = {
     ),
     "unknown_task_variable": E(
         C,
-        71,
+        95,
         60,
         "levels[2].tasks[0].variable",
         "unknown variable 'qA33'",
@@ -260,19 +260,19 @@ EXPECTED: dict[str, Expect] = {
     ),
     "unknown_task_contact": E(
         C,
-        75,
+        99,
         25,
         "levels[2].tasks[0].contacts[1]",
         "unknown contact '5'",
         "contacts: ['1', '2', '3', '4']",
     ),
     "unknown_signal_variable": E(
-        C, 92, 20, "signals.d13.xi_5", "unknown variable 'xi_5'", "variables: ['qA1',"
+        C, 69, 20, "signals.d13.xi_5", "unknown variable 'xi_5'", "variables: ['qA1',"
     ),
     # -- YAML 1.1 spellings -------------------------------------------------------------------
     "yaml11_yes_for_bool": E(
         V,
-        76,
+        100,
         19,
         "levels[2].tasks[0].absolute",
         "expected true or false, got 'yes'",
@@ -280,7 +280,7 @@ EXPECTED: dict[str, Expect] = {
     ),
     "yaml11_on_for_bool": E(
         V,
-        92,
+        116,
         18,
         "resolution.decentralized",
         "expected true or false, got 'on'",
@@ -288,7 +288,7 @@ EXPECTED: dict[str, Expect] = {
     ),
     "yaml11_off_for_bool": E(
         V,
-        96,
+        73,
         8,
         "outputs.gif",
         "expected true or false, got 'off'",
@@ -296,7 +296,7 @@ EXPECTED: dict[str, Expect] = {
     ),
     "yaml11_no_for_number": E(
         V,
-        84,
+        108,
         12,
         "resolution.damping",
         f"expected a number >= 0 {_NUMBER_OR_EXPR}, got 'no'",
@@ -304,21 +304,21 @@ EXPECTED: dict[str, Expect] = {
     ),
     "yaml11_off_for_string": E(
         V,
-        84,
+        108,
         19,
         "resolution.regularization",
         "expected one of 'min-norm', 'none', got 'off'",
     ),
     "yaml11_sexagesimal": E(
         V,
-        87,
+        64,
         13,
         "simulation.duration",
         "got '0:44'",
         "YAML 1.1 read this as a base-60 number",
     ),
     "decimal_comma": E(
-        V, 86, 7, "simulation.dt", "got '0,001'", "write a decimal point, not a comma: 0.001"
+        V, 63, 7, "simulation.dt", "got '0,001'", "write a decimal point, not a comma: 0.001"
     ),
     # -- dimensions ---------------------------------------------------------------------------
     "wrong_length_base": E(
@@ -371,7 +371,7 @@ EXPECTED: dict[str, Expect] = {
     ),
     "threshold_reversed": E(
         V,
-        69,
+        93,
         30,
         "levels[1].tasks[0].threshold.off",
         "off 1.6 must be <= on 1.5 with direction 'above'",
@@ -379,7 +379,7 @@ EXPECTED: dict[str, Expect] = {
     # -- NaN and infinities -------------------------------------------------------------------
     "nan_dt": E(
         V,
-        86,
+        63,
         7,
         "simulation.dt",
         "expected a finite number > 0 and <= 1, got .nan",
@@ -387,7 +387,7 @@ EXPECTED: dict[str, Expect] = {
     ),
     "inf_gain": E(
         V,
-        68,
+        92,
         35,
         "levels[1].tasks[0].gain",
         "expected a finite number >= 0, got .inf",
@@ -410,25 +410,25 @@ EXPECTED: dict[str, Expect] = {
     ),
     # -- negative gains -----------------------------------------------------------------------
     "negative_gain_scale": E(
-        V, 79, 40, "levels[3].tasks[0].gain.scale", "expected a number >= 0, got -10.0"
+        V, 103, 40, "levels[3].tasks[0].gain.scale", "expected a number >= 0, got -10.0"
     ),
     "negative_gain_object_pose": E(
-        V, 61, 35, "levels[0].tasks[0].gain", "expected a number >= 0, got -100.0"
+        V, 85, 35, "levels[0].tasks[0].gain", "expected a number >= 0, got -100.0"
     ),
     # -- wrong types --------------------------------------------------------------------------
     "string_for_number": E(
         V,
-        87,
+        64,
         13,
         "simulation.duration",
         f"expected a number >= 0 {_NUMBER_OR_EXPR}, got '44 s'",
         "write the number 44 without the unit 's'",
     ),
     "mapping_for_list": E(
-        V, 68, 7, "levels[1].tasks", "expected a list of at least 1 mappings, got a mapping"
+        V, 92, 7, "levels[1].tasks", "expected a list of at least 1 mappings, got a mapping"
     ),
     "list_for_number": E(
-        V, 86, 7, "simulation.dt", "expected a number > 0 and <= 1, got a list of 1 item"
+        V, 63, 7, "simulation.dt", "expected a number > 0 and <= 1, got a list of 1 item"
     ),
     "number_for_string": E(
         V,
@@ -439,11 +439,11 @@ EXPECTED: dict[str, Expect] = {
         "quote it, as in '1', to pass a string",
     ),
     "string_for_list": E(
-        V, 75, 19, "levels[2].tasks[0].contacts", "expected a list of 2 strings, got '1, 3'"
+        V, 99, 19, "levels[2].tasks[0].contacts", "expected a list of 2 strings, got '1, 3'"
     ),
     "null_for_string": E(
         V,
-        83,
+        107,
         10,
         "resolution.backend",
         "expected a non-empty string, got null",
@@ -451,32 +451,32 @@ EXPECTED: dict[str, Expect] = {
     ),
     "missing_required_key": E(
         V,
-        86,
+        63,
         3,
         "simulation",
         "missing required key 'duration'",
         "(required keys: dt, duration)",
     ),
     # -- out of range -------------------------------------------------------------------------
-    "dt_zero": E(V, 86, 7, "simulation.dt", "expected a number > 0 and <= 1, got 0"),
-    "duration_negative": E(V, 87, 13, "simulation.duration", "expected a number >= 0, got -44.0"),
+    "dt_zero": E(V, 63, 7, "simulation.dt", "expected a number > 0 and <= 1, got 0"),
+    "duration_negative": E(V, 64, 13, "simulation.duration", "expected a number >= 0, got -44.0"),
     "gamma_above_one": E(
         V, 96, 116, "levels[0].tasks[2].gamma", "expected a number > 0 and <= 1, got 1.5"
     ),
     "dt_too_many_steps": E(
-        C, 86, 3, "simulation.dt", "duration / dt = 4.4e+10 steps; at most 5e7 are allowed"
+        C, 63, 3, "simulation.dt", "duration / dt = 4.4e+10 steps; at most 5e7 are allowed"
     ),
     # -- the model ----------------------------------------------------------------------------
     "duplicate_task_name": E(
         C,
-        72,
+        96,
         9,
         "levels[2].tasks[1]",
         "task name 'a_joint_limit' is used twice",
-        "duplicate_task_name.yaml:71:9); give each task a unique 'name'",
+        "duplicate_task_name.yaml:95:9); give each task a unique 'name'",
     ),
     "duplicate_level_name": E(
-        C, 62, 1, "levels", "level name 'main' is used twice; level names must be unique"
+        C, 86, 1, "levels", "level name 'main' is used twice; level names must be unique"
     ),
     "contact_not_closed": E(
         C,
@@ -489,7 +489,7 @@ EXPECTED: dict[str, Expect] = {
     # -- arithmetic expressions ---------------------------------------------------------------
     "expression_overflow": E(
         V,
-        68,
+        92,
         20,
         "levels[1].tasks[0].reference",
         "got '(10**64)**64'",
@@ -497,7 +497,7 @@ EXPECTED: dict[str, Expect] = {
     ),
     "expression_complex": E(
         V,
-        71,
+        95,
         85,
         "levels[2].tasks[0].upper",
         "got '(-1)**0.5'",
@@ -506,7 +506,7 @@ EXPECTED: dict[str, Expect] = {
     # -- hostile input ------------------------------------------------------------------------
     "hostile_python_apply_open": E(
         C,
-        83,
+        107,
         12,
         "resolution.backend",
         "tag !!python/object/apply:builtins.open is not allowed",
@@ -515,7 +515,7 @@ EXPECTED: dict[str, Expect] = {
     ),
     "hostile_python_os_system": E(
         C,
-        83,
+        107,
         12,
         "resolution.backend",
         "tag !!python/object/apply:os.system is not allowed",
@@ -524,7 +524,7 @@ EXPECTED: dict[str, Expect] = {
     ),
     "hostile_python_object_new": E(
         C,
-        84,
+        108,
         12,
         "resolution.options",
         "tag !!python/object/new:subprocess.Popen is not allowed",
@@ -533,7 +533,7 @@ EXPECTED: dict[str, Expect] = {
     ),
     "hostile_python_name": E(
         C,
-        88,
+        65,
         15,
         "simulation.integrator",
         "tag !!python/name:os.system is not allowed",
@@ -541,22 +541,22 @@ EXPECTED: dict[str, Expect] = {
         _ALLOWED_TAGS,
     ),
     "hostile_local_tag": E(
-        C, 83, 12, "resolution.backend", "tag !env is not allowed: unknown tag", _ALLOWED_TAGS
+        C, 107, 12, "resolution.backend", "tag !env is not allowed: unknown tag", _ALLOWED_TAGS
     ),
     "hostile_expression_call": E(
         V,
-        68,
+        92,
         20,
         "levels[1].tasks[0].reference",
         "got \"__import__('os')",
         "only numbers, pi, tau, e, inf, + - * / ** and parentheses are allowed",
     ),
     "hostile_expression_power": E(
-        V, 68, 20, "levels[1].tasks[0].reference", "got '9**9**9'", "exponent too large"
+        V, 92, 20, "levels[1].tasks[0].reference", "got '9**9**9'", "exponent too large"
     ),
     "hostile_alias_bomb": E(
         C,
-        90,
+        114,
         16,
         "resolution.options.f[1]",
         "more than 200000 nodes after alias expansion (alias *e expands to 66430 nodes)",
@@ -564,21 +564,21 @@ EXPECTED: dict[str, Expect] = {
     ),
     "hostile_recursive_alias": E(
         C,
-        84,
+        108,
         27,
         "resolution.options.nested",
         "recursive alias *opts: it refers to a collection that contains it",
     ),
     "hostile_undefined_alias": E(
         C,
-        83,
+        107,
         12,
         "resolution.backend",
         "undefined alias *qp_backend (no anchor &qp_backend before it)",
     ),
     "hostile_deep_nesting": E(
         C,
-        84,
+        108,
         113,
         "resolution.options.x" + "[0]" * 9 + "..." + "[0]" * 16,
         "collections nested deeper than the limit of 100 levels",

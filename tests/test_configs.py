@@ -48,15 +48,19 @@ def _dt(path: Path) -> float:
 
 
 def test_the_bar_configs_read_one_case_study() -> None:
-    """configs/parts/bar.yaml is the one place of the bar's system and trajectory."""
+    """configs/parts/bar.yaml is the one place of the case study (the bar's system, trajectory,
+    time grid, signals and figures): each bar_*.yaml adds only its levels and resolution."""
+    shared = ("system", "trajectory", "simulation", "signals", "outputs")
     part = load_experiment(ROOT / "configs" / "bar_hqp.yaml").resolved
-    for path in sorted((ROOT / "configs").glob("bar_*.yaml")):
+    paths = sorted((ROOT / "configs").glob("bar_*.yaml"))
+    assert len(paths) == 4
+    for path in paths:
         text = path.read_text()
         assert "\ninclude: parts/bar.yaml" in text
-        assert "\nsystem:" not in text and "\ntrajectory:" not in text
+        assert not [key for key in shared if f"\n{key}:" in text], path
         resolved = load_experiment(path).resolved
-        assert resolved["system"] == part["system"]
-        assert resolved["trajectory"] == part["trajectory"]
+        for key in shared:
+            assert resolved[key] == part[key], (path, key)
 
 
 def test_secondary_config_has_the_case_study_laws() -> None:

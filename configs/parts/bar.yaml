@@ -1,6 +1,8 @@
 # The bimanual bar case study of docs/case_study.md: the two planar grippers, the bar, the four
-# contacts and the initial state (system), and the path of the object (trajectory). Read by
-# configs/bar_*.yaml with 'include: parts/bar.yaml' (the one place they are written).
+# contacts and the initial state (system), the path of the object (trajectory), the run's time
+# grid (simulation), the recorded signals and the paper's Figs. 7 and 8 (outputs). Read by
+# configs/bar_*.yaml with 'include: parts/bar.yaml' (the one place they are written); each of
+# those files adds only its task stack (levels) and its resolution.
 system:
   hand:
     name: bimanual_grippers
@@ -50,3 +52,27 @@ trajectory:
     - {type: line, to: [-0.8, 0.4], duration: 10.0, law: quintic}                           # P3 -> P2
     - {type: pause, duration: 1.0}
     - {type: arc, center: [-0.4, 0.4], radius: 0.4, from: pi, to: pi/2, duration: 10.0, law: quintic}  # P2 -> P3
+
+simulation:
+  dt: 0.001
+  duration: 44.0
+  integrator: euler
+
+signals:
+  q3: {qA3: 1.0}
+  d13: {xi_3: 1.0, xi_1: -1.0}
+  xi1: {xi_1: 1.0}
+  xi3: {xi_3: 1.0}
+outputs:
+  # the paper's Figs. 7 and 8: one signal each, with its limit and threshold lines
+  signal_figures:
+    - file: fig7_q3.png
+      signal: q3
+      title: Fig. 7 — joint 3 of gripper A (task a, joint limit)
+      ylabel: q3 [rad]
+      references: [{value: pi/2, label: limit π/2}]
+    - file: fig8_d13.png
+      signal: d13
+      title: Fig. 8 — signed distance of tips 1 and 3 (task b)
+      ylabel: d13 = ξ3 − ξ1 [m]
+      references: [{value: 0.3, label: threshold 0.3 m}, {value: 0.0, label: tips coincide}]

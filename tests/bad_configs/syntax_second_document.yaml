@@ -59,6 +59,19 @@ trajectory:
     - {type: pause, duration: 1.0}
     - {type: arc, center: [-0.4, 0.4], radius: 0.4, from: pi, to: pi/2, duration: 10.0, law: quintic}  # P2 -> P3
 
+simulation:
+  dt: 0.001
+  duration: 44.0
+  integrator: euler
+
+signals:
+  q3: {qA3: 1.0}
+  d13: {xi_3: 1.0, xi_1: -1.0}
+  xi1: {xi_1: 1.0}
+  xi3: {xi_3: 1.0}
+---
+name: bar_hqp_copy
+
 levels:
   - name: hard
     tasks:
@@ -81,16 +94,3 @@ levels:
 resolution:
   method: hqp
   backend: default
-
-simulation:
-  dt: 0.001
-  duration: 44.0
-  integrator: euler
-
-signals:
-  q3: {qA3: 1.0}
-  d13: {xi_3: 1.0, xi_1: -1.0}
-  xi1: {xi_1: 1.0}
-  xi3: {xi_3: 1.0}
----
-name: bar_hqp_copy

@@ -59,29 +59,6 @@ trajectory:
     - {type: pause, duration: 1.0}
     - {type: arc, center: [-0.4, 0.4], radius: 0.4, from: pi, to: pi/2, duration: 10.0, law: quintic}  # P2 -> P3
 
-levels:
-  - name: hard
-    tasks:
-      - {type: rate_bounds, limit: 0.5}
-  - name: main
-    tasks:
-      - {type: object_pose, gain: 100.0}
-  - name: limits
-    tasks:
-      - {type: joint_limit, name: a_joint_limit, variable: qA3, mode: bound, upper: pi/2, gamma: 0.5}
-      - {type: contact_distance, name: b_collision, contacts: ["1", "3"], mode: bound, lower: 0.3, gamma: 0.5}
-  - name: centering
-    tasks:
-      - type: centering
-        name: c_centering
-        contacts: ["1", "3"]
-        about: ["2", "4"]
-        gain: {law: saturating, scale: 10.0, width: 0.2}
-
-resolution:
-  method: hqp
-  backend: default
-
 simulation:
   dt: 0.001
   duration: 44.0
@@ -105,3 +82,26 @@ outputs:
       title: Fig. 8 — signed distance of tips 1 and 3 (task b)
       ylabel: d13 = ξ3 − ξ1 [m]
       references: [{value: 0.3, label: threshold 0.3 m}, {value: 0.0, label: tips coincide}]
+
+levels:
+  - name: hard
+    tasks:
+      - {type: rate_bounds, limit: 0.5}
+  - name: main
+    tasks:
+      - {type: object_pose, gain: 100.0}
+  - name: limits
+    tasks:
+      - {type: joint_limit, name: a_joint_limit, variable: qA3, mode: bound, upper: pi/2, gamma: 0.5}
+      - {type: contact_distance, name: b_collision, contacts: ["1", "3"], mode: bound, lower: 0.3, gamma: 0.5}
+  - name: centering
+    tasks:
+      - type: centering
+        name: c_centering
+        contacts: ["1", "3"]
+        about: ["2", "4"]
+        gain: {law: saturating, scale: 10.0, width: 0.2}
+
+resolution:
+  method: hqp
+  backend: default
