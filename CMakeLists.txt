@@ -28,6 +28,10 @@ target_compile_options(_core PRIVATE -O3)
 # the fused control step (dexik.solvers.fused): task rows and the step plan
 target_sources(_core PRIVATE src/cpp/task_rows.cpp src/cpp/step_plan.cpp)
 
+# the spatial grasp model and its control step (dexik.solvers.grasp_compiled)
+target_sources(_core PRIVATE src/cpp/spatial_grasp.cpp src/cpp/grasp_step.cpp
+  src/cpp/grasp_bindings.cpp)
+
 # the time-series CSV writer (dexik.experiment._TimeseriesSink)
 target_sources(_core PRIVATE src/cpp/csv_format.cpp)
 

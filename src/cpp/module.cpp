@@ -19,6 +19,8 @@ using namespace nb::literals;
 
 // spatial_bindings.cpp: dexik._core.SpatialTree and dexik._core.FreeHandStep
 void bind_spatial(nb::module_& m);
+// grasp_bindings.cpp: dexik._core.SpatialGrasp and dexik._core.SpatialGraspStep
+void bind_spatial_grasp(nb::module_& m);
 
 using CMat = nb::ndarray<const double, nb::ndim<2>, nb::c_contig, nb::device::cpu>;
 using CVec = nb::ndarray<const double, nb::ndim<1>, nb::c_contig, nb::device::cpu>;
@@ -328,6 +330,9 @@ struct PyStepPlan {
 
 }  // namespace
 
+// for grasp_bindings.cpp: a task descriptor of dexik.solvers.fused
+dexik::TaskDesc parse_task_desc(nb::dict d, int nv) { return task_desc(d, nv); }
+
 NB_MODULE(_core, m) {
     m.doc() = "dexik's compiled core: the HQP cascade with its own certified active-set QP, and "
               "the CLIK augmented projection (eq. 13)";
@@ -356,6 +361,7 @@ NB_MODULE(_core, m) {
         .def("evaluate", &PyPlanarGrasp::evaluate, "x"_a, "out"_a,
              "Fill out (out_size doubles) with the evaluation at x");
     bind_spatial(m);
+    bind_spatial_grasp(m);
     m.def(
         "format_csv_block",
         [](nb::ndarray<const double, nb::ndim<2>, nb::c_contig, nb::device::cpu> block,

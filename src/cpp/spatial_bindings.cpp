@@ -265,6 +265,9 @@ struct PyFreeHandStep {
 
 }  // namespace
 
+// for grasp_bindings.cpp: the tree constants of a flat_tree dictionary
+dexik::SpatialTreeConsts spatial_tree_from_dict(nb::dict d) { return tree_from(d); }
+
 void bind_spatial(nb::module_& m) {
     nb::class_<PySpatialTree>(m, "SpatialTree",
                               "Spatial tree kinematics on constants flattened by Python "

@@ -25,10 +25,12 @@ from dexik._types import FloatArray
 from dexik.exceptions import DexikError, ModelError, NumericalError
 from dexik.kinematics.free_hand import FreeHandModel
 from dexik.kinematics.grasp import GraspModel
+from dexik.kinematics.grasp_compiled import unsupported_reason as grasp_unsupported_reason
 from dexik.solvers.compiled import CompiledClikSolver, CompiledHqpSolver
 from dexik.solvers.factory import Resolver
 from dexik.solvers.freehand_compiled import CompiledFreeHandStep, unsupported_reason
 from dexik.solvers.fused import FusedStep, FusedStepResult, compile_step, is_built_in
+from dexik.solvers.grasp_compiled import CompiledGraspStep, compile_grasp_step, is_grasp_built_in
 from dexik.solvers.result import StepResult
 from dexik.tasks.rows import LevelRows, TaskRows
 from dexik.tasks.task import Task, TaskContext
@@ -167,7 +169,9 @@ class Controller:
       fused planar step (:mod:`dexik.solvers.fused`: a planar grasp; the rows of tasks that are
       not built in come from Python, the rest from the core), else the compiled free-hand step
       (:mod:`dexik.solvers.freehand_compiled`: a :class:`~dexik.FreeHandModel` with the built-in
-      free-hand tasks on the HQP), else the Python path, whole;
+      free-hand tasks on the HQP), else, for a spatial grasp, the compiled spatial grasp step
+      (:mod:`dexik.solvers.grasp_compiled`: contacts on planes, spheres and cylinders; the rows
+      of tasks that are not built in from Python), else the Python path, whole;
     - ``"compiled"`` the same, raising :class:`~dexik.exceptions.ModelError` when neither
       compiled step covers the stack and the solver is not itself on the core (a
       :class:`~dexik.solvers.compiled.CompiledHqpSolver` or ``CompiledClikSolver`` of covered
@@ -179,8 +183,8 @@ class Controller:
     declined: ..."`` for a step the core declined, taken by the Python path) and, on the Python
     path's results with engine ``auto``/``compiled``, ``info["fused_failure"]``. Which engine
     ran: ``info["engine"]``, ``"fused"`` (the planar step), ``"compiled-step"`` (the free-hand
-    step), ``"compiled"`` (only the resolver on the core:
-    :class:`~dexik.solvers.compiled.CompiledHqpSolver`) or ``"python"``. A compiled step's
+    step), ``"fused-spatial"`` (the spatial grasp step), ``"compiled"`` (only the resolver on
+    the core: :class:`~dexik.solvers.compiled.CompiledHqpSolver`) or ``"python"``. A compiled step's
     output builds its ``levels`` and ``context`` on first access. The stack is compiled again
     when the solver, the model, the levels or a watched task attribute (gain, weight, mode,
     bounds, binding; the planar step also the target) change; the free-hand step reads new
@@ -313,8 +317,13 @@ class Controller:
                 built = compile_step(
                     self.model, self.levels, self.level_names, self.solver, external
                 )
-            else:
+            elif isinstance(self.model, FreeHandModel):
                 built = f"grasp {self.model.name!r} is spatial (the fused step: planar grasps)"
+            else:
+                spatial = self._spatial_grasp_step(x, t, dt)
+                if spatial is None:
+                    return None
+                built = spatial
             if isinstance(built, str):
                 reason = unsupported_reason(self.model, self.levels, self.solver)
                 if reason is None:
@@ -338,6 +347,23 @@ class Controller:
             else:
                 self._fused, self.fused_reason = built, ""
         return self._fused
+
+    def _spatial_grasp_step(
+        self, x: FloatArray | None, t: float, dt: float
+    ) -> CompiledGraspStep | str | None:
+        """The compiled step of a spatial grasp's stack (:mod:`dexik.solvers.grasp_compiled`)
+        or why there is none; None for a mixed stack without a state (as the planar step)."""
+        reason = grasp_unsupported_reason(self.model)
+        if reason is not None:
+            return reason
+        others = [task for task in self.tasks if not is_grasp_built_in(task, self.model)]
+        external = None
+        if others:
+            if x is None:
+                return None
+            probe = TaskContext(self.model, self.model.evaluate(x), t, dt, commit=False)
+            external = {id(task): task.rows(probe) for task in others}
+        return compile_grasp_step(self.model, self.levels, self.level_names, self.solver, external)
 
 
 @dataclass

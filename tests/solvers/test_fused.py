@@ -556,18 +556,28 @@ def test_a_fallback_chain_and_copies_keep_the_fused_step() -> None:
 
 
 def test_engine_compiled_is_met_by_a_resolver_on_the_core() -> None:
-    """A spatial grasp (no compiled step covers it) with ``resolution.engine: compiled`` runs
-    with the cascade on the core, as the configuration's engine documents; a Python resolver
-    on the same stack is refused."""
+    """A spatial grasp no compiled step covers (its contacts on user charts: the spatial grasp
+    step covers planes, spheres and cylinders) with ``resolution.engine: compiled`` runs with
+    the cascade on the core, as the configuration's engine documents; a Python resolver on the
+    same stack is refused."""
     import dexik
+    from dexik.kinematics.contact import Contact
+    from dexik.kinematics.surface import UserChart
 
     root = Path(__file__).resolve().parents[2]
     exp = dexik.load(
         root / "configs" / "sphere_hqp.yaml",
         ["resolution.engine=compiled", "simulation.duration=0.03"],
     )
-    ctrl = exp.controller
-    assert isinstance(ctrl.solver, CompiledHqpSolver) and ctrl.fused_reason
+    charts = []
+    for c in exp.model.contacts:
+        s = c.surface
+        chart = UserChart(s.point, dim=2, tangents=s.tangents, bounds=(s.lower, s.upper))
+        charts.append(Contact(c.name, c.frame, chart, c.kind, xi=c.xi0, theta=c.theta0))
+    model = GraspModel(exp.model.hand, charts, name=exp.model.name)
+    c = exp.controller
+    ctrl = Controller(model, c.levels, c.solver, level_names=c.level_names, engine="compiled")
+    assert isinstance(ctrl.solver, CompiledHqpSolver) and "UserChart" in ctrl.fused_reason
     res = ctrl.step(exp.x0, 0.0, exp.dt).result
     assert not isinstance(res, FusedStepResult) and res.info["engine"] == "compiled"
     with pytest.raises(ModelError, match=r"engine 'compiled'"):

@@ -1,0 +1,269 @@
+"""One compiled call per control step of a spatial grasp (``dexik._core.SpatialGraspStep``).
+
+:func:`compile_grasp_step` turns a controller's stack on a spatial grasp (the priority levels
+of built-in tasks, the resolver) into a :class:`CompiledGraspStep` whose :meth:`step
+<CompiledGraspStep.step>` does in one C++ call (``src/cpp/grasp_step.cpp``) what
+:meth:`dexik.simulate.Controller.step` does in Python:
+
+1. the spatial grasp model (:mod:`dexik.kinematics.grasp_compiled`: the hand's tree, eq. 1, and
+   every contact, eqs. 5-9, on a plane, sphere or cylinder);
+2. the rows of the object pose task (eq. 10 stacked over the fingers, centralized):
+   ``J~_i xdot = G_i^T (v_d + K e_o,i)`` with ``e_o,i = [p_d - o_o,i; log(R_d R_o,i^T)]``, the
+   trajectory sampled in Python per step from the task's current ``trajectory``; the rows of the
+   other built-in tasks as the fused planar step writes them (:mod:`dexik.solvers.fused`:
+   ``rate_bounds``, ``joint_limit`` and ``posture`` in both modes with every gain law and
+   threshold, ``contact_patch``, ``contact_distance``, ``centering``, ``regularization``);
+3. the levels, the resolution and the reports of the fused step: the HQP levels as
+   ``hqp._assemble`` stacks them and the certified cascade of ``src/cpp/cascade.cpp``, or CLIK
+   ``pinv``/``augmented`` (eq. 13); ``hqp._report`` / ``ClikReference._reports`` and the status.
+
+The buffer, the results (:class:`CompiledGraspStepResult`, a
+:class:`~dexik.solvers.fused.FusedStepResult` with ``info["engine"] == "fused-spatial"``), the
+watched task attributes, the threshold states, mixed stacks (tasks that are not built in give
+their rows from Python every step, on the model evaluated in Python) and the declined steps are
+those of :class:`~dexik.solvers.fused.FusedStep`. A step the core declines returns None (the
+reason in ``reason``): a state the compiled model refuses (a sphere's pole, ``|cos theta2| <
+1e-3`` where the Python model warns), rows the Python path would reject, a level the cascade
+cannot certify. A stack the step does not cover (a planar grasp, a surface the core lacks, more
+than one object pose task, a resolver of other options) gets the reason from
+:func:`compile_grasp_step` instead.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+
+from dexik._types import FloatArray
+from dexik.kinematics.grasp import GraspModel
+from dexik.kinematics.grasp_compiled import flat_grasp, unsupported_reason
+from dexik.solvers.fused import (
+    _EXTERNAL,
+    _OBJECT_POSE,
+    FusedStep,
+    FusedStepResult,
+    UnsupportedError,
+    _describe,
+    _flat,
+    _resolver_options,
+)
+from dexik.tasks.object_pose import ObjectPoseTask
+from dexik.tasks.rows import TaskRows
+from dexik.tasks.task import FunctionTask, Task
+
+logger = logging.getLogger(__name__)
+
+try:
+    from dexik import _core  # type: ignore[attr-defined]
+except ImportError:  # pragma: no cover - built by every install
+    _core = None
+
+__all__ = [
+    "ENGINE",
+    "CompiledGraspStep",
+    "CompiledGraspStepResult",
+    "compile_grasp_step",
+    "is_grasp_built_in",
+]
+
+#: ``info["engine"]`` of a compiled spatial grasp step
+ENGINE = "fused-spatial"
+#: the cascade's levels by Householder factorizations where ``A_k Z`` has full rank with a
+#: certified margin (``CascadeOptions.householder_levels``: the SVD path's answer to rounding)
+HOUSEHOLDER = True
+
+
+def _pose_desc(
+    task: ObjectPoseTask, level: int, model: GraspModel
+) -> tuple[dict[str, Any], list[tuple[object, str, object]]]:
+    """The object pose task: its descriptor (6 rows per contact) and the attributes to watch."""
+    if task._blocks is None:
+        task.bind(model)
+    if task.trajectory.planar:
+        raise UnsupportedError(f"task {task.name!r}: a planar trajectory on a spatial grasp")
+    if task.K.size not in (1, 6):
+        raise UnsupportedError(f"task {task.name!r}: gain of {task.K.size} values (Python raises)")
+    d: dict[str, Any] = {"type": _OBJECT_POSE, "level": level, "equality": True}
+    d["m"] = 6 * model.n_contacts
+    d["K"] = _flat(task.K)
+    return d, [(task, "K", task.K), (task, "_blocks", task._blocks)]
+
+
+class CompiledGraspStep(FusedStep):
+    """A spatial grasp's stack compiled into one ``dexik._core.SpatialGraspStep`` (see the
+    module docstring); built by :func:`compile_grasp_step`."""
+
+    def __init__(
+        self,
+        model: GraspModel,
+        levels: Sequence[Sequence[Task]],
+        level_names: Sequence[str],
+        solver: object,
+        external: Mapping[int, TaskRows] | None = None,
+        *,
+        householder: bool = HOUSEHOLDER,
+    ) -> None:
+        reason = unsupported_reason(model)
+        if reason is not None:
+            raise UnsupportedError(reason)
+        if not hasattr(_core, "SpatialGraspStep"):  # pragma: no cover - built by every install
+            raise UnsupportedError("dexik._core has no SpatialGraspStep (`pip install -e .`)")
+        self.model = model
+        self.level_names = list(level_names)
+        self.tasks: list[Task] = [t for level in levels for t in level]
+        options, self.method, self.backend = _resolver_options(solver)
+        options["householder_levels"] = bool(householder)
+        self.householder = bool(householder)
+        self.hqp = bool(options["hqp"])
+        self.solver = solver
+        descs: list[dict[str, Any]] = []
+        core_descs: list[dict[str, Any]] = []
+        self._watch: list[tuple[object, str, object]] = []
+        self._level_of: list[int] = []
+        self._external: list[tuple[int, Task, int, str]] = []
+        pose_index = -1
+        for k, level in enumerate(levels):
+            for task in level:
+                i = len(descs)
+                core: dict[str, Any] | None = None
+                if type(task) is ObjectPoseTask:
+                    if pose_index >= 0:
+                        raise UnsupportedError("more than one object pose task")
+                    d, watch = _pose_desc(task, k, model)
+                    core = {"type": _EXTERNAL, "level": k, "m": d["m"], "equality": True}
+                    pose_index = i
+                else:
+                    try:
+                        d, watch = _describe(task, k, model)
+                    except UnsupportedError:
+                        rows = None if external is None else external.get(id(task))
+                        if rows is None:
+                            raise
+                        m, n = rows.J.shape
+                        if n != model.n_variables or m == 0:
+                            raise
+                        d = {"type": _EXTERNAL, "level": k, "m": m}
+                        d["equality"] = rows.kind == "equality"
+                        watch = []
+                        self._external.append((i, task, m, rows.kind))
+                descs.append(d)
+                core_descs.append(d if core is None else core)
+                self._watch += watch
+                self._level_of.append(k)
+        if not self.hqp and any(not d["equality"] for d in descs):
+            raise UnsupportedError("an inequality task under CLIK (the Python path raises)")
+        pose = self.tasks[pose_index] if pose_index >= 0 else None
+        self._pose_task: ObjectPoseTask | None = pose if isinstance(pose, ObjectPoseTask) else None
+        self._descs = descs
+        self._grasp = _core.SpatialGrasp(flat_grasp(model))
+        K = descs[pose_index]["K"] if pose_index >= 0 else _flat([0.0])
+        self._plan = _core.SpatialGraspStep(
+            self._grasp, core_descs, len(self.level_names), options, pose_index, K
+        )
+        self._init_layout()
+
+    def _init_layout(self) -> None:
+        """The buffer's offsets and the per-step bookkeeping (as :class:`FusedStep` keeps them)."""
+        lay = self._plan.layout()
+        self._nv = self.model.n_variables
+        self._size = int(lay["size"])
+        self._header = int(lay["header"])
+        self._levels_at = int(lay["levels"])
+        self._tasks_at = int(lay["tasks"])
+        self._active_at = [int(v) for v in lay["level_active"]]
+        self._relaxed_at = [int(v) for v in lay["level_relaxed"]]
+        self._rows_at = [int(v) for v in lay["task_rows"]]
+        self._states = np.zeros(len(self.tasks), dtype=np.int8)
+        outside = {i for i, _, _, _ in self._external}
+        self._thresholds = [
+            (i, t)
+            for i, t in enumerate(self.tasks)
+            if isinstance(t, FunctionTask)
+            and t._threshold_state is not None
+            and t.mode == "track"
+            and i not in outside
+        ]
+        self._zeros12 = np.zeros(12)
+        self._zeros6 = np.zeros(6)
+        self._watch_objs = [o for o, _, _ in self._watch]
+        self._watch_names = [a for _, a, _ in self._watch]
+        self._watch_vals = [v for _, _, v in self._watch]
+        self.reason = ""
+        self.stale = False
+        self.last_external = {}
+        self.last_context = None
+        layout = self._record_layout()
+        self._record_columns = None if self._external else layout[0]
+        self._record_slots = layout[1]
+
+    def step(
+        self, x: FloatArray, t: float, dt: float, commit: bool
+    ) -> CompiledGraspStepResult | None:
+        """The step at state ``x``, time ``t``; None where the Python path must take it
+        (``self.reason`` says why)."""
+        x = self.model.check_x(x)
+        if x.dtype != np.float64 or not x.flags.c_contiguous:
+            x = np.ascontiguousarray(x, dtype=np.float64)
+        pose = self._pose_task
+        if pose is not None:
+            (p_d, R_d), v_d = pose.trajectory.sample_spatial(t)
+            pose_d = np.concatenate((p_d, R_d.reshape(-1)))
+            v_d = np.ascontiguousarray(v_d, dtype=np.float64)
+        else:
+            pose_d, v_d = self._zeros12, self._zeros6
+        states = self._states
+        for i, task in self._thresholds:
+            states[i] = task._threshold_state.active  # type: ignore[union-attr]
+        out = np.empty(self._size)
+        if self._external and not self._external_rows(x, t, dt, commit, out):
+            return None
+        if not self._plan.step(x, pose_d, v_d, float(dt), bool(commit), states, out):
+            self.reason = self._plan.reason
+            return None
+        if commit:
+            for i, task in self._thresholds:
+                task._threshold_state.active = bool(states[i])  # type: ignore[union-attr]
+        h = self._header
+        return CompiledGraspStepResult(self, out, out[h : h + 8].tolist())
+
+
+class CompiledGraspStepResult(FusedStepResult):
+    """A :class:`~dexik.solvers.fused.FusedStepResult` of the spatial grasp step
+    (``info["engine"]`` is :data:`ENGINE`)."""
+
+    def _info(self) -> dict[str, object]:
+        info = super()._info()
+        info["engine"] = ENGINE
+        return info
+
+
+def is_grasp_built_in(task: Task, model: GraspModel) -> bool:
+    """Whether the core evaluates ``task``'s rows on the spatial grasp ``model`` (else a mixed
+    stack takes them from Python)."""
+    try:
+        if type(task) is ObjectPoseTask:
+            _pose_desc(task, 0, model)
+        else:
+            _describe(task, 0, model)
+    except UnsupportedError:
+        return False
+    return True
+
+
+def compile_grasp_step(
+    model: GraspModel,
+    levels: Sequence[Sequence[Task]],
+    level_names: Sequence[str],
+    solver: object,
+    external: Mapping[int, TaskRows] | None = None,
+) -> CompiledGraspStep | str:
+    """The compiled step of a spatial grasp's stack, or the reason it cannot have one.
+    ``external`` as for :func:`dexik.solvers.fused.compile_step` (a mixed stack)."""
+    try:
+        return CompiledGraspStep(model, levels, level_names, solver, external)
+    except UnsupportedError as exc:
+        logger.debug("compiled spatial grasp step unavailable: %s", exc)
+        return str(exc)
