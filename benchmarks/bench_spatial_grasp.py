@@ -21,6 +21,25 @@ steps of all repeats.
 
     python benchmarks/bench_spatial_grasp.py [--repeats N] [--json PATH]
 
+Measured (2 shared cores, load average 2.7-3.4, 5 repeats, ``bench_spatial_grasp.json``):
+
+===================  =====  ===================  =====================  =======
+configuration        D      compiled step        Python path            speedup
+===================  =====  ===================  =====================  =======
+allegro_hqp (510)    219    80.3 µs = 0.37 D     1474 µs = 6.73 D       18.4x
+sphere_hqp (800)     212    75.9 µs = 0.36 D     1240 µs = 5.86 D       16.3x
+===================  =====  ===================  =====================  =======
+
+(D and the medians in µs; the states of the two runs agree to 8e-16.) Of a compiled step the
+core call is about 25 µs at the median (model and rows ~9 µs, the cascade 15-20 µs; its levels
+by Householder factorizations, ``CascadeOptions.householder_levels``), the rest the Python
+around it (the trajectory sample, the watch of the task attributes, the result, Euler's
+update). The means are higher than the medians on sphere_hqp: while finger 3's PIP joint
+holds its upper limit (about 300 of the 800 steps) the cascade solves 3 QPs per step, about
+0.7 ms (the hard level alone, 39 inequality rows over 21 variables with the rate bounds and the
+joint-limit dampers on the same variables, takes 0.57 ms in 2 QPs); ``dexik.run`` of the whole
+configuration takes 0.09 s (allegro_hqp) and 0.41 s (sphere_hqp).
+
 The Allegro configuration needs the [peers] extra (example-robot-data's URDF).
 """
 
