@@ -180,3 +180,51 @@ def test_refused_states_and_grasps() -> None:
     assert reason is not None and "UserChart" in reason
     with pytest.raises(ModelError, match="UserChart"):
         CompiledSpatialGrasp(user)
+
+
+MIMIC_URDF = """<robot name="mimic_grasp">
+  <link name="palm"/><link name="a"/><link name="b"/><link name="c"/>
+  <link name="tip_b"/><link name="tip_c"/>
+  <joint name="j0" type="revolute"><parent link="palm"/><child link="a"/>
+    <origin xyz="0 0.02 0.05" rpy="0.1 0 0.3"/><axis xyz="0 1 0"/>
+    <limit lower="-1" upper="1" velocity="2" effort="1"/></joint>
+  <joint name="j1" type="revolute"><parent link="a"/><child link="b"/>
+    <origin xyz="0 0 0.04" rpy="0 0.2 0"/><axis xyz="1 0 0"/>
+    <limit lower="-1" upper="1.2" velocity="2" effort="1"/>
+    <mimic joint="j0" multiplier="0.7" offset="0.05"/></joint>
+  <joint name="fix" type="fixed"><parent link="b"/><child link="tip_b"/>
+    <origin xyz="0 0 0.03" rpy="0 0 0.5"/></joint>
+  <joint name="s" type="prismatic"><parent link="palm"/><child link="c"/>
+    <origin xyz="0.03 0 0.01"/><axis xyz="0 0 1"/>
+    <limit lower="0" upper="0.05" velocity="1" effort="1"/></joint>
+  <joint name="fix2" type="fixed"><parent link="c"/><child link="tip_c"/>
+    <origin xyz="0.01 0 0.02" rpy="0.3 0 0"/></joint>
+</robot>
+"""
+
+
+def test_a_urdf_hand_with_mimic_joints(tmp_path: Path) -> None:
+    """The joint map q_full = M q + c of a mimic hand: J~_i over the independent joints."""
+    from dexik.kinematics.urdf import load_urdf
+
+    path = tmp_path / "mimic.urdf"
+    path.write_text(MIMIC_URDF)
+    hand = load_urdf(path, fingertips=["tip_b", "tip_c"], mimic="linear")
+    assert getattr(hand, "full", None) is not None
+    contacts = [
+        Contact("b", "tip_b", Sphere(0.05), "point", xi=[0.4, 0.3], theta=[0.2, -0.3, 0.1]),
+        Contact("c", "tip_c", Plane(), "soft", xi=[0.01, 0.02], theta=[0.1, 0.2, 0.3]),
+    ]
+    model = GraspModel(hand, contacts)
+    compiled = CompiledSpatialGrasp(model)
+    rng = np.random.default_rng(11)
+    for _ in range(5):
+        x = model.initial_state(rng.uniform(-0.5, 0.5, hand.n_joints))
+        x[model.n_joints :] += rng.normal(scale=0.3, size=model.n_contact_variables)
+        _check_equal(model, compiled, x)
+    a = compiled.evaluate(x)
+    for i in range(2):
+        G_inv_T = a.G_T[i].copy()
+        G_inv_T[:3, 3:] = -G_inv_T[:3, 3:]
+        fd = fd_twist(_object_pose(compiled, i), x)
+        np.testing.assert_allclose(G_inv_T @ a.J[i], fd, rtol=0, atol=FD_TOL * (1 + abs(fd).max()))

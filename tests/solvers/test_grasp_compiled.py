@@ -87,8 +87,9 @@ def _assert_same_step(a, b, tol: float = 1e-10) -> None:
         assert ra.relaxed_rows == rb.relaxed_rows
         assert ra.active_rows == rb.active_rows
         for f in ("residual", "equality_residual", "inequality_violation"):
+            # a residual moves with the velocity: ||A dv|| (random stacks reach |v| ~ 1e5)
             x, y = getattr(ra, f), getattr(rb, f)
-            assert abs(x - y) <= 1e-9 * (1.0 + abs(y)), (f, x, y)
+            assert abs(x - y) <= 1e-9 * (1.0 + abs(y)) * scale, (f, x, y)
 
 
 # --------------------------------------------------------------------------------------------
@@ -262,9 +263,19 @@ def _random_grasp(rng: np.random.Generator) -> tuple[GraspModel, np.ndarray]:
 @pytest.mark.filterwarnings("ignore::dexik.exceptions.SingularityWarning")  # declined steps
 @pytest.mark.parametrize("method", ["hqp", "clik"])
 def test_random_stacks_equal_the_python_path(method: str) -> None:
-    rng = np.random.default_rng({"hqp": 41, "clik": 42}[method])
+    _random_trials(method, {"hqp": 41, "clik": 42}[method], 60)
+
+
+@pytest.mark.slow
+@pytest.mark.filterwarnings("ignore::dexik.exceptions.SingularityWarning")
+@pytest.mark.parametrize("method", ["hqp", "clik"])
+def test_many_random_stacks_equal_the_python_path(method: str) -> None:
+    _random_trials(method, {"hqp": 141, "clik": 142}[method], 1000)
+
+
+def _random_trials(method: str, seed: int, trials: int) -> None:
+    rng = np.random.default_rng(seed)
     hqp = method == "hqp"
-    trials = 60
     compiled_steps = 0
     for _ in range(trials):
         model, x = _random_grasp(rng)
@@ -371,3 +382,38 @@ def test_a_state_the_compiled_model_refuses_takes_the_python_path() -> None:
     _assert_same_step(a, b, tol=0.0)
     a = c.step(exp.x0, 0.0, exp.dt).result  # the next regular state: compiled again
     assert a.info["engine"] == ENGINE
+
+
+def test_clik_closed_loop_and_engine_compiled() -> None:
+    """CLIK pinv/augmented (eq. 13) on the sphere's equality levels, closed loop, equals the
+    Python path; ``resolution.engine: compiled`` takes the compiled spatial step."""
+    exp = dexik.load(ROOT / "configs" / "sphere_hqp.yaml", ["resolution.engine=compiled"])
+    c = exp.controller
+    res = c.step(exp.x0, 0.0, exp.dt).result
+    assert c.fused_reason == "" and res.info["engine"] == ENGINE
+    levels = [list(lv) for lv in c.levels[1:]]  # object pose > posture
+    runs = []
+    for engine in ("auto", "python"):
+        for level in levels:
+            for task in level:
+                task.reset()
+        ctrl = Controller(
+            c.model,
+            levels,
+            ClikSolver("pinv", "augmented"),
+            level_names=c.level_names[1:],
+            engine=engine,
+        )
+        h = simulate(ctrl, exp.x0, duration=0.8, dt=exp.dt)
+        assert h.failure is None
+        runs.append((ctrl, h))
+    (ctrl, fast), (_, python) = runs
+    assert ctrl.fused_reason == ""
+    assert ctrl.step(fast.states[-1], 0.8, exp.dt).result.info["engine"] == ENGINE
+    np.testing.assert_allclose(fast.states, python.states, rtol=0, atol=1e-9)
+    assert fast.statuses == python.statuses
+    for field in ("residuals", "gains", "tasks"):
+        a, b = getattr(fast, field), getattr(python, field)
+        assert list(a) == list(b), field
+        for key in a:
+            np.testing.assert_allclose(a[key], b[key], rtol=1e-9, atol=1e-11, err_msg=key)
