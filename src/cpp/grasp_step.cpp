@@ -53,8 +53,10 @@ bool GraspStepPlan::step(const double* x, const double* pose_d, const double* v_
     const int nv = grasp_.nv, N = grasp_.N;
     double* slots = nullptr;
     double err_norm = 0.0, mean_norm = 0.0, max_norm = 0.0;
+    // the model at every step, as the Python path evaluates it (and raises or warns) whether a
+    // task reads it or not
+    if (!spatial_grasp_evaluate(grasp_, x, eval_, reason_)) return false;
     if (pose_task_ >= 0) {
-        if (!spatial_grasp_evaluate(grasp_, x, eval_, reason_)) return false;
         double* J = out + lay.task_rows[pose_task_];
         double* v1 = J + static_cast<std::size_t>(pose_rows_) * nv;
         double* v2 = v1 + pose_rows_;

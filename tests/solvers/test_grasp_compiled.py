@@ -23,7 +23,7 @@ import numpy as np
 import pytest
 
 import dexik
-from dexik.exceptions import SingularityWarning
+from dexik.exceptions import SingularityWarning, SurfaceError
 from dexik.kinematics.contact import Contact
 from dexik.kinematics.grasp import GraspModel
 from dexik.kinematics.surface import Cylinder, Plane, Sphere
@@ -417,3 +417,18 @@ def test_clik_closed_loop_and_engine_compiled() -> None:
         assert list(a) == list(b), field
         for key in a:
             np.testing.assert_allclose(a[key], b[key], rtol=1e-9, atol=1e-11, err_msg=key)
+
+
+def test_a_pole_without_an_object_pose_task_is_the_python_paths_error() -> None:
+    """The model is evaluated at every step, as on the Python path: at a sphere's pole the
+    compiled step declines and the Python path raises, with no task reading the model."""
+    rng = np.random.default_rng(8)
+    hand = random_spatial_hand(rng, fingers=1)
+    model = GraspModel(hand, [Contact("a", "tip0", Sphere(0.2), "point", xi=[0.3, 0.2])])
+    x = model.initial_state(np.zeros(hand.n_joints))
+    ctrl = Controller(model, [[RegularizationTask()]], CompiledHqpSolver(), engine="auto")
+    assert ctrl.step(x, 0.0, 0.01).result.info["engine"] == ENGINE
+    x[model.index("v_a")] = math.pi / 2
+    with pytest.raises(SurfaceError, match="degenerate"):
+        ctrl.step(x, 0.0, 0.01)
+    assert "degenerate chart" in ctrl.fused_reason
