@@ -13,7 +13,9 @@
 //   e_i = [p_d - o_o,i ; log(R_d R_o,i^T)],   target = G_i^T v_d + G_i^T (K e_i),
 //
 // v1 the target, v2 the feedback G_i^T K e_i, err e_i; the task's slots then get ||e|| and the
-// mean and max over the fingers of ||e_i|| (ObjectPoseTask.rows' info).
+// mean and max over the fingers of ||e_i|| (ObjectPoseTask.rows' info). The model is evaluated
+// at every step, with or without an object pose task (the Python path evaluates it, and raises
+// or warns where spatial_grasp_evaluate refuses the state: the step is then declined).
 #pragma once
 
 #include <cstdint>

@@ -179,7 +179,8 @@ class Controller:
       at the first step).
 
     Why the Python path ran: :attr:`fused_reason` ("" while a compiled step is used; for a
-    :class:`~dexik.FreeHandModel` the free-hand step's reason, else the planar step's; ``"step
+    :class:`~dexik.FreeHandModel` the free-hand step's reason, for a spatial grasp the spatial
+    grasp step's, else the planar step's; ``"step
     declined: ..."`` for a step the core declined, taken by the Python path) and, on the Python
     path's results with engine ``auto``/``compiled``, ``info["fused_failure"]``. Which engine
     ran: ``info["engine"]``, ``"fused"`` (the planar step), ``"compiled-step"`` (the free-hand
