@@ -96,6 +96,21 @@ struct PySpatialGrasp {
         dexik::spatial_grasp_output(c, e, out.data());
         return "";
     }
+
+    std::string closure(const CVec& x, DOut out) {
+        if (static_cast<int>(x.shape(0)) != c.nv)
+            throw std::invalid_argument("x has " + std::to_string(x.shape(0)) +
+                                        " entries, the grasp has " + std::to_string(c.nv) +
+                                        " variables");
+        const std::size_t want = static_cast<std::size_t>(c.N > 0 ? c.N - 1 : 0) * 6;
+        if (out.shape(0) != want)
+            throw std::invalid_argument("out has " + std::to_string(out.shape(0)) +
+                                        " entries, expected " + std::to_string(want));
+        std::string why;
+        if (!dexik::spatial_grasp_evaluate(c, x.data(), e, why)) return why;
+        dexik::spatial_grasp_closure(c, e, out.data());
+        return "";
+    }
 };
 
 struct PyGraspStep {
@@ -163,7 +178,10 @@ void bind_spatial_grasp(nb::module_& m) {
         .def_ro("out_size", &PySpatialGrasp::out_size)
         .def("evaluate", &PySpatialGrasp::evaluate, "x"_a, "out"_a,
              "Fill out (out_size doubles) with the evaluation at x; returns '' or why the "
-             "state cannot be evaluated (out is then left as it was)");
+             "state cannot be evaluated (out is then left as it was)")
+        .def("closure", &PySpatialGrasp::closure, "x"_a, "out"_a,
+             "Fill out (6 (N - 1) doubles) with the closure residuals at x; returns '' or why "
+             "the state cannot be evaluated");
     nb::class_<PyGraspStep>(m, "SpatialGraspStep",
                             "One control step of a spatial grasp: model, built-in task rows, "
                             "HQP cascade or CLIK, reports (dexik.solvers.grasp_compiled)")

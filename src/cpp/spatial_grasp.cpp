@@ -7,6 +7,8 @@
 #include <cmath>
 #include <cstdio>
 
+#include "freehand_step.hpp"  // rotation_log (dexik.spatial.rotation_log)
+
 namespace dexik {
 namespace {
 
@@ -104,6 +106,20 @@ void spatial_grasp_output(const SpatialGraspConsts& c, const SpatialGraspEval& e
         out[6 + 5] = rx;
         out[12 + 3] = ry;
         out[12 + 4] = -rx;
+    }
+}
+
+void spatial_grasp_closure(const SpatialGraspConsts& c, const SpatialGraspEval& e, double* out) {
+    const double* R0 = e.R_o.data();
+    for (int i = 1; i < c.N; ++i, out += 6) {
+        const double* Ri = &e.R_o[9 * i];
+        double M[9];  // R_o,i R_o,0^T
+        for (int a = 0; a < 3; ++a)
+            for (int b = 0; b < 3; ++b)
+                M[3 * a + b] = Ri[3 * a] * R0[3 * b] + Ri[3 * a + 1] * R0[3 * b + 1] +
+                               Ri[3 * a + 2] * R0[3 * b + 2];
+        for (int a = 0; a < 3; ++a) out[a] = e.o_o[3 * i + a] - e.o_o[a];
+        rotation_log(M, out + 3);
     }
 }
 

@@ -64,6 +64,11 @@ struct SpatialGraspEval {
 std::size_t spatial_grasp_output_size(const SpatialGraspConsts& c);
 void spatial_grasp_output(const SpatialGraspConsts& c, const SpatialGraspEval& e, double* out);
 
+// The closure residuals of dexik.kinematics.grasp.GraspModel.closure_residuals: row i - 1
+// (i = 1 .. N - 1, 6 doubles) is the object pose through finger i minus the one through finger
+// 0, [o_o,i - o_o,0 ; log(R_o,i R_o,0^T)] (the closure of section II-C: all rows zero).
+void spatial_grasp_closure(const SpatialGraspConsts& c, const SpatialGraspEval& e, double* out);
+
 // Evaluate the grasp at x into e. False (with `why`, the Python path's error or warning) where
 // a chart is degenerate at xi (a sphere's pole: |c_u| < 1e-10) or T(theta) is near-singular
 // (|cos theta2| < 1e-3: dexik.spatial.euler_xyz_rate_matrix warns there).

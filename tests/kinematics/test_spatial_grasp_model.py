@@ -56,6 +56,9 @@ def _mixed_grasp(rng: np.random.Generator, kinds: list[str]) -> tuple[GraspModel
 
 def _check_equal(model: GraspModel, compiled: CompiledSpatialGrasp, x: np.ndarray) -> None:
     a = compiled.evaluate(x)
+    np.testing.assert_allclose(
+        compiled.closure_residuals(x), model.closure_residuals(x), rtol=0, atol=TOL
+    )
     for fast in (False, True):
         ref = model.evaluate(x, fast=fast)
         np.testing.assert_allclose(a.J, np.array(ref.J_extended), rtol=0, atol=TOL)
@@ -138,6 +141,7 @@ def test_config_grasps_equal_the_python_model(config: str) -> None:
     model, states = _config_states(config, 20, np.random.default_rng(7))
     assert unsupported_reason(model) is None
     compiled = CompiledSpatialGrasp(model)
+    assert float(np.abs(compiled.closure_residuals(states[0])).max()) <= 1e-9  # loaded: closed
     for x in states:
         _check_equal(model, compiled, x)
     fd = fd_twist(_object_pose(compiled, 0), states[1])

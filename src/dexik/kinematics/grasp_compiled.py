@@ -11,7 +11,9 @@ then per contact i, with the chart quantities ``c(xi)``, ``dc/dxi``, the Gauss f
     J_theta = [0; R_f T(theta)] (eq. 8),   J_xi = [R_o dc/dxi; R_o C] (eq. 5)
     G_i^T = [[I, -S(r)], [0, I]]
 
-(``R_c^f(theta) = Rx(t1) Ry(t2) Rz(t3)``, ``T(theta) = [e_x, Rx(t1) e_y, Rx(t1) Ry(t2) e_z]``).
+(``R_c^f(theta) = Rx(t1) Ry(t2) Rz(t3)``, ``T(theta) = [e_x, Rx(t1) e_y, Rx(t1) Ry(t2) e_z]``),
+and the closure residuals ``[o_o,i - o_o,0; log(R_o,i R_o,0^T)]`` (:meth:`CompiledSpatialGrasp.
+closure_residuals`: the object poses through the fingers coincide when all are zero).
 
 Covered: every hand :func:`~dexik.kinematics.spatial_compiled.flat_tree` flattens (spatial trees,
 URDF hands, mimic joints) and the surfaces :class:`~dexik.kinematics.surface.Plane`,
@@ -164,3 +166,14 @@ class CompiledSpatialGrasp:
             fields[name] = out[at : at + N * size].reshape(N, *shape)
             at += N * size
         return SpatialGraspArrays(**fields)
+
+    def closure_residuals(self, x: FloatArray) -> FloatArray:
+        """:meth:`GraspModel.closure_residuals
+        <dexik.kinematics.grasp.GraspModel.closure_residuals>` in one core call: ``((N-1), 6)``, row ``i - 1`` the object pose through finger i minus
+        the one through finger 0, ``[o_o,i - o_o,0; log(R_o,i R_o,0^T)]``."""
+        x = np.ascontiguousarray(self.model.check_x(x), dtype=np.float64)
+        out = np.empty(6 * max(self._N - 1, 0))
+        why = self._core.closure(x, out)
+        if why:
+            raise ModelError(f"grasp {self.model.name!r}: {why}")
+        return out.reshape(-1, 6)
