@@ -432,3 +432,16 @@ def test_a_pole_without_an_object_pose_task_is_the_python_paths_error() -> None:
     with pytest.raises(SurfaceError, match="degenerate"):
         ctrl.step(x, 0.0, 0.01)
     assert "degenerate chart" in ctrl.fused_reason
+
+
+def test_copies_and_pickles_compile_the_step_again() -> None:
+    import copy
+    import pickle
+
+    exp = dexik.load(ROOT / "configs" / "sphere_hqp.yaml")
+    c = exp.controller
+    a = c.step(exp.x0, 0.1, exp.dt).result
+    for clone in (copy.deepcopy(c), pickle.loads(pickle.dumps(c))):
+        b = clone.step(exp.x0, 0.1, exp.dt).result
+        assert b.info["engine"] == ENGINE
+        np.testing.assert_allclose(b.velocity, a.velocity, rtol=0, atol=1e-12)
