@@ -1,8 +1,9 @@
-"""Safe YAML 1.2 loading on ruamel.yaml's round-trip loader: exact locations, limits, ``--set``
-overrides and dumping.
+"""Safe YAML 1.2 loading on ruamel.yaml: exact locations, limits, includes, ``--set`` overrides
+and dumping.
 
-ruamel.yaml's round-trip loader gives every key and item its line and column (``.lc``); dexik
-adds, while the document is composed and before anything is constructed:
+ruamel.yaml scans, parses and composes a document into its representation graph (nodes with their
+tag, style and start mark, nothing constructed); :class:`Node` is a read-only located view of it.
+dexik's composer adds, while the document is read:
 
 * Only the YAML 1.2 core tags (``!!str``, ``!!int``, ``!!float``, ``!!bool``, ``!!null``,
   ``!!map``, ``!!seq`` and ``!``) are accepted; any other tag, in particular ``!!python/...``,
@@ -14,15 +15,11 @@ adds, while the document is composed and before anything is constructed:
   alias expansion (``max_nodes``, 200 000: "billion laughs" alias bombs stop while the document
   is read, nothing is expanded), the nesting depth (``max_depth``); recursive aliases are refused.
 
-:class:`Node` is a read-only view of one value with its file, 1-based line and column and key
-path (``tasks[2].gain.scale``), so that validation errors read::
-
-    configs/x.yaml:12:7: tasks[2].gain.scale: expected a number > 0, got -3
+Errors read ``configs/x.yaml:12:7: tasks[2].gain.scale: expected a number > 0, got -3``.
 """
 
 from __future__ import annotations
 
-import contextlib
 import copy
 import dataclasses
 import difflib
@@ -37,18 +34,11 @@ from pathlib import Path
 from typing import Any, Literal
 
 from ruamel.yaml import YAML
-from ruamel.yaml.comments import CommentedMap, TaggedScalar
 from ruamel.yaml.composer import Composer
-from ruamel.yaml.error import MarkedYAMLError, YAMLError
-from ruamel.yaml.events import (
-    AliasEvent,
-    MappingEndEvent,
-    MappingStartEvent,
-    SequenceEndEvent,
-    SequenceStartEvent,
-    StreamEndEvent,
-)
+from ruamel.yaml.error import MarkedYAMLError, StreamMark, YAMLError
+from ruamel.yaml.events import AliasEvent, MappingStartEvent, SequenceStartEvent
 from ruamel.yaml.nodes import MappingNode, ScalarNode, SequenceNode
+from ruamel.yaml.nodes import Node as YamlNode
 from ruamel.yaml.parser import Parser
 from ruamel.yaml.reader import ReaderError
 from ruamel.yaml.representer import SafeRepresenter
@@ -58,21 +48,6 @@ from ruamel.yaml.tag import Tag
 
 from dexik.exceptions import ConfigError
 
-__all__ = [
-    "MAX_BYTES",
-    "MAX_DEPTH",
-    "MAX_NODES",
-    "Node",
-    "apply_overrides",
-    "dump_yaml",
-    "format_key_path",
-    "inline_includes",
-    "load_yaml",
-    "parse_key_path",
-    "resolve_includes",
-    "resolve_plain_scalar",
-]
-
 logger = logging.getLogger(__name__)
 
 MAX_BYTES = 2 * 1024 * 1024
@@ -81,36 +56,35 @@ MAX_NODES = 200_000
 """Default limit on the number of nodes after alias expansion."""
 MAX_DEPTH = 100
 """Default limit on the nesting depth of collections (after alias expansion)."""
+INCLUDE = "include"
+"""The top-level key that reads another file's top-level keys in at its place."""
 
 Kind = Literal["mapping", "sequence", "scalar"]
 KeyPart = Hashable  # a mapping key (usually str) or a sequence index (int)
 
 _CORE = "tag:yaml.org,2002:"
-_TAG_STR, _TAG_INT, _TAG_FLOAT = _CORE + "str", _CORE + "int", _CORE + "float"
-_TAG_BOOL, _TAG_NULL = _CORE + "bool", _CORE + "null"
-_TAG_MAP, _TAG_SEQ, _TAG_MERGE = _CORE + "map", _CORE + "seq", _CORE + "merge"
-_SCALAR_TAGS = {_TAG_STR, _TAG_INT, _TAG_FLOAT, _TAG_BOOL, _TAG_NULL}
+_STR, _INT, _FLOAT, _BOOL, _NULL = (_CORE + t for t in ("str", "int", "float", "bool", "null"))
+_MAP, _SEQ, _MERGE = _CORE + "map", _CORE + "seq", _CORE + "merge"
 _IDENT = re.compile(r"[A-Za-z_][A-Za-z0-9_\-]*")
-
-# YAML 1.2 core schema, section 10.3.2 of the YAML 1.2.2 specification
-_CORE_SCHEMA = {
-    _TAG_NULL: r"~|null|Null|NULL|",
-    _TAG_BOOL: r"true|True|TRUE|false|False|FALSE",
-    _TAG_INT: r"[-+]?[0-9]+|0o[0-7]+|0x[0-9a-fA-F]+",
-    _TAG_FLOAT: r"[-+]?(\.[0-9]+|[0-9]+(\.[0-9]*)?)([eE][-+]?[0-9]+)?"
-    r"|[-+]?\.(inf|Inf|INF)|\.(nan|NaN|NAN)",
-    _TAG_MERGE: r"<<",
+_RE_CORE = {  # YAML 1.2 core schema, section 10.3.2 of the YAML 1.2.2 specification
+    tag: re.compile(f"(?:{pattern})\\Z")
+    for tag, pattern in {
+        _NULL: r"~|null|Null|NULL|",
+        _BOOL: r"true|True|TRUE|false|False|FALSE",
+        _INT: r"[-+]?[0-9]+|0o[0-7]+|0x[0-9a-fA-F]+",
+        _FLOAT: r"[-+]?(\.[0-9]+|[0-9]+(\.[0-9]*)?)([eE][-+]?[0-9]+)?"
+        r"|[-+]?\.(inf|Inf|INF)|\.(nan|NaN|NAN)",
+        _MERGE: r"<<",
+    }.items()
 }
-_RE_CORE = {tag: re.compile(f"(?:{pattern})\\Z") for tag, pattern in _CORE_SCHEMA.items()}
 
 
 class _CoreResolver(BaseResolver):
-    """ruamel's resolver with the core schema only (its own YAML 1.2 one also reads ``1_000``
-    and ``0b101`` as numbers, as YAML 1.1 did)."""
+    """ruamel's resolver with the core schema only (its YAML 1.2 one also reads ``1_000``,
+    ``0b101`` and dates as non-strings)."""
 
     def __init__(self, version: Any = None, loader: Any = None) -> None:
         super().__init__(loader)
-        self._loader_version = version
 
     @property
     def processing_version(self) -> Any:
@@ -121,93 +95,61 @@ for _tag, _regex in _RE_CORE.items():
     _CoreResolver.add_implicit_resolver_base(_tag, _regex, None)
 
 
+def _construct(node: ScalarNode) -> Any:
+    """The value of a scalar node from its (resolved or checked explicit) core tag and text."""
+    tag, text = node.tag, node.value
+    if tag == _NULL:
+        return None
+    if tag == _BOOL:
+        return text.lower() == "true"
+    if tag == _INT:
+        return int(text, 8 if text.startswith("0o") else 16 if text.startswith("0x") else 10)
+    if tag == _FLOAT:
+        low = text.lower()
+        return math.nan if "nan" in low else float(low.replace(".inf", "inf"))
+    return text
+
+
 def resolve_plain_scalar(text: str) -> Any:
     """Resolve an untagged plain scalar with the YAML 1.2 core schema.
 
     >>> resolve_plain_scalar("1e-6"), resolve_plain_scalar("off"), resolve_plain_scalar("0x1f")
     (1e-06, 'off', 31)
     """
-    if _RE_CORE[_TAG_NULL].match(text):
+    return _construct(ScalarNode(_CoreResolver().resolve(ScalarNode, text, (True, False)), text))
+
+
+def _plain(data: Any, file: str, sort_keys: bool = False, _stack: tuple[int, ...] = ()) -> Any:
+    """Plain data (dict, list, None, bool, int, float, str) of mappings, sequences, dataclasses
+    and numpy values; shared values become independent copies, recursive data is refused."""
+    if dataclasses.is_dataclass(data) and not isinstance(data, type):
+        data = {f.name: getattr(data, f.name) for f in dataclasses.fields(data)}
+    if hasattr(data, "tolist") and not isinstance(data, (bool, int, float, str)):
+        data = data.tolist()  # numpy arrays and scalars
+    if isinstance(data, (Mapping, list, tuple)):
+        if id(data) in _stack:
+            raise ConfigError("recursive data cannot be used as a configuration", path=file)
+        _stack = (*_stack, id(data))
+        if not isinstance(data, Mapping):
+            return [_plain(v, file, sort_keys, _stack) for v in data]
+        items = [(_plain(k, file), v) for k, v in data.items()]
+        if sort_keys:
+            items.sort(key=lambda kv: (type(kv[0]).__name__, str(kv[0])))
+        return {k: _plain(v, file, sort_keys, _stack) for k, v in items}
+    if data is None:
         return None
-    if _RE_CORE[_TAG_BOOL].match(text):
-        return text.lower() == "true"
-    if _RE_CORE[_TAG_INT].match(text):
-        return int(text, 8 if text.startswith("0o") else 16 if text.startswith("0x") else 10)
-    if _RE_CORE[_TAG_FLOAT].match(text):
-        low = text.lower()
-        return math.nan if "nan" in low else float(low.replace(".inf", "inf"))
-    return text
-
-
-def _short_tag(tag: str) -> str:
-    """``tag:yaml.org,2002:python/object`` -> ``!!python/object``."""
-    return "!!" + tag[len(_CORE) :] if tag.startswith(_CORE) else tag
-
-
-def _tag_text(tag: Any) -> str | None:
-    if tag is None:
-        return None
-    value = getattr(tag, "value", tag)  # ruamel's Tag object in round-trip mode
-    return value if isinstance(value, str) else str(tag)
-
-
-def _plain_scalar(value: Any, file: str) -> Any:
-    """``value`` as ``None``, bool, int, float or str (ruamel's and numpy's scalar types too)."""
-    if value is None or type(value) in (bool, int, float, str):
-        return value
-    item = getattr(value, "item", None)  # numpy scalars
-    if callable(item) and not isinstance(value, (int, float, str)):
-        with contextlib.suppress(TypeError, ValueError):
-            value = item()
-        if value is None or type(value) in (bool, int, float, str):
-            return value
-    if isinstance(value, TaggedScalar):  # ``! 12``: the non-specific tag, a string
-        return str(value.value)
-    for kind in (bool, int, float, str):  # ScalarFloat, ScalarString, IntEnum, ...
-        if isinstance(value, kind):
-            return kind(value)
+    for kind in (bool, int, float, str):  # also IntEnum, str subclasses, ...
+        if isinstance(data, kind):
+            return kind(data)
     raise ConfigError(
-        f"cannot use a value of type {type(value).__name__} in a configuration "
+        f"cannot use a value of type {type(data).__name__} in a configuration "
         "(expected null, bool, int, float, str, list or mapping)",
         path=file,
     )
 
 
-def _loaded(value: Any) -> Any:
-    """Plain data of a loaded tree (fast: it holds only ruamel's and plain types, no cycles)."""
-    if isinstance(value, dict):
-        return {_loaded(k): _loaded(v) for k, v in value.items()}
-    if isinstance(value, list):
-        return [_loaded(v) for v in value]
-    if value is None or type(value) in (str, int, float, bool):
-        return value
-    return _plain_scalar(value, "<data>")
-
-
-def _plain(data: Any, file: str, stack: tuple[int, ...] = (), sort_keys: bool = False) -> Any:
-    """Plain data (dict, list, scalars) of a loaded tree, dataclasses or numpy arrays; aliased
-    values become independent copies."""
-    if dataclasses.is_dataclass(data) and not isinstance(data, type):
-        data = {f.name: getattr(data, f.name) for f in dataclasses.fields(data)}
-    if isinstance(data, (Mapping, list, tuple)) or hasattr(data, "tolist"):
-        if id(data) in stack:
-            raise ConfigError("recursive data cannot be used as a configuration", path=file)
-        stack = (*stack, id(data))
-    if isinstance(data, Mapping):
-        items = [(_plain_scalar(k, file), v) for k, v in data.items()]
-        if sort_keys:
-            items.sort(key=lambda kv: (type(kv[0]).__name__, str(kv[0])))
-        return {k: _plain(v, file, stack, sort_keys) for k, v in items}
-    if isinstance(data, (list, tuple)):
-        return [_plain(v, file, stack, sort_keys) for v in data]
-    tolist = getattr(data, "tolist", None)
-    if callable(tolist) and getattr(data, "ndim", 0) > 0:  # numpy arrays
-        return _plain(tolist(), file, stack, sort_keys)
-    return _plain_scalar(data, file)
-
-
 # --------------------------------------------------------------------------------------------
-# Key paths
+# Key paths and messages
 # --------------------------------------------------------------------------------------------
 
 
@@ -221,12 +163,8 @@ def format_key_path(parts: Iterable[KeyPart]) -> str:
             out += f".{part}" if out else part
         else:
             text = part if isinstance(part, str) else repr(part)
-            out += "[" + _double_quoted(text) + "]"
+            out += '["' + text.replace("\\", "\\\\").replace('"', '\\"') + '"]'
     return out
-
-
-def _double_quoted(text: str) -> str:
-    return '"' + text.replace("\\", "\\\\").replace('"', '\\"') + '"'
 
 
 _PATH_TOKEN = re.compile(
@@ -240,27 +178,26 @@ _PATH_TOKEN = re.compile(
 def parse_key_path(text: str, *, origin: str | None = None) -> tuple[KeyPart, ...]:
     """Parse ``tasks[2].gain.scale`` (or ``a["x.y"]``) into ``("tasks", 2, "gain", "scale")``."""
     parts: list[KeyPart] = []
-    pos = 0
-    text = text.strip()
+    text, pos = text.strip(), 0
     if not text:
         raise ConfigError(
             "empty key path (expected e.g. simulation.dt or tasks[1].gain)", path=origin
         )
     while pos < len(text):
         match = _PATH_TOKEN.match(text, pos)
-        if match is None or (match.group("key") is not None and pos == 0 and text[0] == "."):
+        key = match.group("key") if match else None
+        if match is None or (key is not None and text[pos] == "." and pos == 0):
             raise ConfigError(
                 f"malformed key path {text!r} at character {pos + 1} "
                 "(expected keys separated by '.', indices as [N], odd keys as [\"...\"])",
                 path=origin,
             )
-        if match.group("key") is not None:
-            if pos > 0 and text[pos] != ".":
-                raise ConfigError(
-                    f"malformed key path {text!r} at character {pos + 1} (missing '.')",
-                    path=origin,
-                )
-            parts.append(match.group("key"))
+        if key is not None and pos > 0 and text[pos] != ".":
+            raise ConfigError(
+                f"malformed key path {text!r} at character {pos + 1} (missing '.')", path=origin
+            )
+        if key is not None:
+            parts.append(key)
         elif match.group("index") is not None:
             parts.append(int(match.group("index")))
         elif match.group("dq") is not None:
@@ -271,23 +208,24 @@ def parse_key_path(text: str, *, origin: str | None = None) -> tuple[KeyPart, ..
     return tuple(parts)
 
 
-def describe_value(value: Any, *, text: str | None = None) -> str:
+def describe_value(value: Any) -> str:
     """YAML-like rendering of a scalar for messages (strings quoted, ``.nan``, ``null``)."""
-    if value is None:
-        return "null"
-    if isinstance(value, bool):
-        return "true" if value else "false"
+    if value is None or isinstance(value, bool):
+        return {None: "null", True: "true", False: "false"}[value]
     if isinstance(value, str):
-        shown = value if len(value) <= 60 else value[:57] + "..."
-        return repr(shown)
-    if isinstance(value, float):
-        if math.isnan(value):
-            return ".nan"
-        if math.isinf(value):
-            return ".inf" if value > 0 else "-.inf"
-    if text is not None and len(text) <= 60:
-        return text
+        return repr(value if len(value) <= 60 else value[:57] + "...")
+    if isinstance(value, float) and not math.isfinite(value):
+        return ".nan" if math.isnan(value) else ".inf" if value > 0 else "-.inf"
     return repr(value)
+
+
+def describe_raw(value: Any) -> str:
+    """How a loaded value is shown after "got" in messages: ``a mapping``, ``-3``, ``'off'``."""
+    if isinstance(value, Mapping):
+        return "a mapping" if value else "an empty mapping {}"
+    if isinstance(value, list):
+        return f"a list of {len(value)} item{'s' if len(value) != 1 else ''}"
+    return describe_value(value)
 
 
 def did_you_mean(word: str, names: Sequence[str]) -> str | None:
@@ -311,39 +249,44 @@ def _suggest(key: Any, valid: Sequence[Any], *, limit: int = 20) -> str:
 
 
 # --------------------------------------------------------------------------------------------
-# Node: a located view of the round-trip data
+# Node: a located view of ruamel's representation graph
 # --------------------------------------------------------------------------------------------
+
+
+def _pairs(node: MappingNode) -> dict[Any, tuple[ScalarNode, Any]]:
+    """A mapping node's ``(key node, value node)`` by key, merge keys ``<<`` applied (the
+    mapping's own keys win over merged ones, earlier merged mappings over later ones)."""
+    merged: dict[Any, tuple[ScalarNode, Any]] = {}
+    own: dict[Any, tuple[ScalarNode, Any]] = {}
+    for key, value in node.value:
+        if key.tag != _MERGE:
+            own[_construct(key)] = (key, value)
+            continue
+        for source in value.value if isinstance(value, SequenceNode) else [value]:
+            for name, pair in _pairs(source).items():
+                merged.setdefault(name, pair)
+    return {**merged, **own}
 
 
 @dataclass(frozen=True)
 class _Doc:
-    """What a document's nodes share: the file, where its empty values and explicit scalar tags
-    are (1-based line, column), and the key paths replaced by ``--set`` (with their origin)."""
+    """What a document's nodes share: the file, the file each top-level key was read from by
+    ``include`` (:func:`resolve_includes`) and the key paths replaced by ``--set`` (with their
+    origin)."""
 
     file: str
-    empty: frozenset[tuple[int, int]] = frozenset()
-    tags: Mapping[tuple[int, int], str] = field(default_factory=dict)
-    aliases: Mapping[tuple[int, int], str] = field(default_factory=dict)
     origins: Mapping[tuple[KeyPart, ...], str] = field(default_factory=dict)
-    #: the documents that top-level keys were read from by ``include`` (:func:`resolve_includes`)
-    includes: Mapping[KeyPart, _Doc] = field(default_factory=dict)
+    includes: Mapping[KeyPart, str] = field(default_factory=dict)
 
     def origin(self, parts: tuple[KeyPart, ...]) -> str | None:
-        for n in range(len(parts), -1, -1):
-            if parts[:n] in self.origins:
-                return self.origins[parts[:n]]
+        if self.origins:
+            for n in range(len(parts), -1, -1):
+                if parts[:n] in self.origins:
+                    return self.origins[parts[:n]]
         return None
 
-    def source(self, parts: tuple[KeyPart, ...]) -> _Doc:
-        """The document the value at ``parts`` was read from (this one, or an included one)."""
-        return self.includes.get(parts[0], self) if parts and self.includes else self
-
-
-def _lc(container: Any, key: KeyPart) -> list[int] | None:
-    """ruamel's 0-based ``[line, column(, value line, value column)]`` of a key or an item."""
-    lc = getattr(container, "lc", None)
-    data = getattr(lc, "data", None) or {}
-    return data.get(key)
+    def source(self, parts: tuple[KeyPart, ...]) -> str:
+        return self.includes.get(parts[0], self.file) if parts and self.includes else self.file
 
 
 @dataclass(frozen=True, repr=False)
@@ -353,98 +296,94 @@ class Node:
     ``kind`` (``"mapping"``, ``"sequence"``, ``"scalar"``), ``file`` (the file name, or
     ``--set KEY=VALUE`` for an overridden value), ``line`` and ``column`` (1-based; ``None``
     without source text), ``parts`` (the key path as a tuple) and ``path`` (as text,
-    ``tasks[2].gain.scale``; ``""`` at the root). A mapping node supports ``node["key"]``,
-    ``in``, ``len``, ``keys()``, ``items()``, ``values()``; a sequence node ``node[i]``, ``len``
-    and iteration over its items; a scalar node has ``.scalar``. ``to_python()`` returns plain
-    data (aliases expanded into independent copies).
+    ``tasks[2].gain.scale``). A mapping node supports ``node["key"]``, ``in``, ``len``,
+    ``keys()``, ``items()``, ``values()``; a sequence node ``node[i]``, ``len`` and iteration over
+    its items; a scalar node has ``.scalar``. ``to_python()`` returns plain data.
     """
 
     _doc: _Doc
-    _value: Any
+    _value: Any  # a ruamel.yaml ScalarNode, SequenceNode or MappingNode
     parts: tuple[KeyPart, ...] = ()
-    line: int | None = None
-    column: int | None = None
 
     @classmethod
     def from_data(cls, data: Any, *, filename: str = "<data>") -> Node:
         """Wrap plain Python data (no line numbers; errors name ``filename``)."""
         if isinstance(data, Node):
             return data
-        return cls(_Doc(filename), _plain(data, filename))
-
-    def _child(self, key: KeyPart) -> Node:
-        parts = (*self.parts, key)
-        where = _lc(self._value, key)
-        if where is None or self._doc.origin(parts) is not None:
-            return Node(self._doc, self._value[key], parts)
-        line, column = (where[2], where[3]) if len(where) == 4 else (where[0], where[1])
-        return Node(self._doc, self._value[key], parts, line + 1, column + 1)
+        return cls(_Doc(filename), _Representer().represent_data(_plain(data, filename)))
 
     # -- location ------------------------------------------------------------------------
     @property
     def kind(self) -> Kind:
-        if isinstance(self._value, Mapping):
+        if isinstance(self._value, MappingNode):
             return "mapping"
-        return "sequence" if isinstance(self._value, list) else "scalar"
+        return "sequence" if isinstance(self._value, SequenceNode) else "scalar"
 
     @property
     def file(self) -> str:
-        return self._doc.origin(self.parts) or self._doc.source(self.parts).file
+        return self._doc.origin(self.parts) or self._doc.source(self.parts)
 
     @property
     def path(self) -> str:
         return format_key_path(self.parts)
 
     @property
+    def _mark(self) -> Any:
+        return None if self._doc.origin(self.parts) else self._value.start_mark
+
+    @property
+    def line(self) -> int | None:
+        return None if self._mark is None else self._mark.line + 1
+
+    @property
+    def column(self) -> int | None:
+        return None if self._mark is None else self._mark.column + 1
+
+    @property
     def alias(self) -> str | None:
         """``"*name (anchored at line L, column C)"`` if this value was written as an alias."""
-        aliases = self._doc.source(self.parts).aliases
-        return aliases.get((self.line, self.column))  # type: ignore[arg-type]
+        target = self._value.anchor  # an alias's node holds the anchored node (see _Composer)
+        if not isinstance(target, YamlNode) or self._mark is None:
+            return None
+        at = target.start_mark
+        return f"*{target.anchor} (anchored at line {at.line + 1}, column {at.column + 1})"
 
     @property
     def style(self) -> str | None:
         """Scalar style: ``None`` (plain), ``"'"``, ``'"'``, ``"|"``, ``">"``."""
-        return getattr(self._value, "style", None) if isinstance(self._value, str) else None
+        return self._value.style if self.is_scalar else None
 
     @property
     def tag(self) -> str | None:
         """The explicit tag of a scalar as written (short form, e.g. ``!!str``), or ``None``."""
-        return self._doc.source(self.parts).tags.get((self.line, self.column))  # type: ignore[arg-type]
+        if not self.is_scalar or getattr(self._value.ctag, "handle", None) is None:
+            return None
+        return _short_tag(self._value.tag)
 
     @property
     def text(self) -> str | None:
-        """A scalar as text (``""`` for an empty value); ``None`` for collections."""
-        if not self.is_scalar:
-            return None
-        if self._value is None:
-            empty = self._doc.source(self.parts).empty
-            return "" if (self.line, self.column) in empty else "null"
-        return self._value if isinstance(self._value, str) else describe_value(self.scalar)
+        """A scalar as written (``""`` for an empty value); ``None`` for collections."""
+        return self._value.value if self.is_scalar else None
 
     @property
     def is_mapping(self) -> bool:
-        return self.kind == "mapping"
+        return isinstance(self._value, MappingNode)
 
     @property
     def is_sequence(self) -> bool:
-        return self.kind == "sequence"
+        return isinstance(self._value, SequenceNode)
 
     @property
     def is_scalar(self) -> bool:
-        return self.kind == "scalar"
+        return isinstance(self._value, ScalarNode)
 
     @property
     def is_null(self) -> bool:
-        return self._value is None
+        return self.is_scalar and self._value.tag == _NULL
 
     def location(self) -> str:
         """``file:line:column`` (as much as is known)."""
-        out = self.file
-        if self.line is not None:
-            out += f":{self.line}"
-            if self.column is not None:
-                out += f":{self.column}"
-        return out
+        return self.file + ("" if self.line is None else f":{self.line}:{self.column}")
 
     def error(self, message: str, *, key: KeyPart | None = None) -> ConfigError:
         """A :class:`ConfigError` located at this node (or at the key ``key`` of a mapping)."""
@@ -455,12 +394,7 @@ class Node:
         :class:`ConfigError`: ``path``, ``line``, ``column``, ``key``."""
         if key is not None and key in self:
             file, line, column = self.key_location(key)
-            return {
-                "path": file,
-                "line": line,
-                "column": column,
-                "key": format_key_path((*self.parts, key)),
-            }
+            return {"path": file, "line": line, "column": column, "key": self._key_path(key)}
         return {
             "path": self.file,
             "line": self.line,
@@ -468,13 +402,16 @@ class Node:
             "key": self.path or None,
         }
 
+    def _key_path(self, key: KeyPart) -> str:
+        return format_key_path((*self.parts, key))
+
     def key_location(self, key: KeyPart) -> tuple[str, int | None, int | None]:
         """``(file, line, column)`` of the key ``key`` of this mapping."""
-        self._entries()
-        where = _lc(self._value, key)
-        if where is None or (self.line is None and self.parts):
-            return self._child(key).file, None, None
-        return self._doc.source((*self.parts, key)).file, where[0] + 1, where[1] + 1
+        key_node, value = self._entries()[key]
+        mark = None if self._doc.origin(self.parts) else key_node.start_mark
+        if mark is None:
+            return self._child(key, value).file, None, None
+        return self._doc.source((*self.parts, key)), mark.line + 1, mark.column + 1
 
     # -- access --------------------------------------------------------------------------
     @property
@@ -482,73 +419,81 @@ class Node:
         """The value of a scalar node (``None``, bool, int, float or str)."""
         if not self.is_scalar:
             raise self.error(f"expected a single value, got {self.describe()}")
-        return _plain_scalar(self._value, self.file)
+        return _construct(self._value)
 
-    def _entries(self) -> Mapping[Any, Any]:
+    def _entries(self) -> dict[Any, tuple[ScalarNode, Any]]:
         if not self.is_mapping:
             raise self.error(f"expected a mapping, got {self.describe()}")
-        entries: Mapping[Any, Any] = self._value
-        return entries
+        return _pairs(self._value)
+
+    def _child(self, key: KeyPart, value: Any) -> Node:
+        return Node(self._doc, value, (*self.parts, key))
 
     def __getitem__(self, key: KeyPart) -> Node:
         if self.is_sequence and isinstance(key, int) and not isinstance(key, bool):
-            n = len(self._value)
+            n = len(self._value.value)
             if not -n <= key < n:
                 raise self.error(f"index {key} out of range for a list of {n} items")
-            return self._child(key % n)
+            return self._child(key % n, self._value.value[key])
         entries = self._entries()
         if key not in entries:
             raise self.error(f"missing key {key!r}{_suggest(key, list(entries))}")
-        return self._child(key)
+        return self._child(key, entries[key][1])
 
     def get(self, key: KeyPart, default: Any = None) -> Any:
         """The child node at ``key`` of a mapping, or ``default`` when absent."""
-        return self._child(key) if key in self._entries() else default
+        return self[key] if key in self._entries() else default
 
     def __contains__(self, key: object) -> bool:
-        return self.is_mapping and key in self._value
+        return self.is_mapping and key in _pairs(self._value)
 
     def __len__(self) -> int:
         if self.is_scalar:
             raise self.error(f"expected a mapping or a list, got {self.describe()}")
-        return len(self._value)
+        return len(_pairs(self._value) if self.is_mapping else self._value.value)
 
     def __iter__(self) -> Iterator[Any]:
         """Keys of a mapping, item nodes of a sequence."""
         if self.is_mapping:
-            return iter(list(self._value))
+            return iter(self.keys())
         if not self.is_sequence:
             raise self.error(f"expected a list, got {self.describe()}")
-        return iter([self._child(i) for i in range(len(self._value))])
+        return iter([self._child(i, v) for i, v in enumerate(self._value.value)])
 
     def keys(self) -> list[Any]:
         return list(self._entries())
 
     def values(self) -> list[Node]:
-        return [self._child(k) for k in self._entries()]
+        return [node for _, node in self.items()]
 
     def items(self) -> list[tuple[Any, Node]]:
-        return [(k, self._child(k)) for k in self._entries()]
+        return [(k, self._child(k, v)) for k, (_, v) in self._entries().items()]
 
     def to_python(self) -> Any:
         """Plain data: ``dict`` / ``list`` / scalars; aliases become independent copies."""
-        return _loaded(self._value)
+        return _python(self._value)
 
     def describe(self) -> str:
         """A short description of the value, for messages: ``a mapping``, ``-3``, ``'off'``."""
-        return describe_raw(self._value)
+        if self.is_scalar:
+            return describe_value(self.scalar)
+        return describe_raw(_pairs(self._value) if self.is_mapping else self._value.value)
 
     def __repr__(self) -> str:
         return f"Node({self.kind} at {self.location()}{' ' + self.path if self.path else ''})"
 
 
-def describe_raw(value: Any) -> str:
-    """How a loaded value is shown after "got" in messages: ``a mapping``, ``-3``, ``'off'``."""
-    if isinstance(value, Mapping):
-        return "a mapping" if value else "an empty mapping {}"
-    if isinstance(value, list):
-        return f"a list of {len(value)} item{'s' if len(value) != 1 else ''}"
-    return describe_value(_plain_scalar(value, "<value>"))
+def _python(node: Any) -> Any:
+    if isinstance(node, MappingNode):
+        return {k: _python(v) for k, (_, v) in _pairs(node).items()}
+    if isinstance(node, SequenceNode):
+        return [_python(v) for v in node.value]
+    return _construct(node)
+
+
+def _short_tag(tag: str) -> str:
+    """``tag:yaml.org,2002:python/object`` -> ``!!python/object``."""
+    return "!!" + tag[len(_CORE) :] if tag.startswith(_CORE) else tag
 
 
 # --------------------------------------------------------------------------------------------
@@ -556,43 +501,27 @@ def describe_raw(value: Any) -> str:
 # --------------------------------------------------------------------------------------------
 
 
-class _Frame:
-    """An open collection while composing: its node and, for a mapping, the key being read."""
-
-    __slots__ = ("key", "node")
-
-    def __init__(self, node: Any) -> None:
-        self.node = node
-        self.key: Any = None
-
-
-class _GuardedComposer(Composer):
+class _Composer(Composer):
     """ruamel's composer with dexik's guards: tags, duplicate keys, node count after alias
-    expansion, nesting depth, recursive aliases, one YAML 1.2 document; errors carry the key
-    path of the value being read."""
+    expansion, nesting depth, recursive aliases, YAML 1.2 only; errors carry the key path of the
+    value being read. An alias gets a node of its own, located where it is written, that shares
+    the anchored node's children and holds the anchored node in its ``anchor`` slot."""
 
     def __init__(self, loader: Any = None) -> None:
         super().__init__(loader)
         self.file, self.max_nodes, self.max_depth = loader.dexik_limits
-        self.frames: list[_Frame] = []
+        self.frames: list[list[Any]] = []  # per open collection: [is a sequence, key or index]
         self.count = 0
         self.sizes: dict[int, tuple[int, int]] = {}  # id(node) -> (nodes, depth) after expansion
-        self.empty: set[tuple[int, int]] = set()
-        self.tags: dict[tuple[int, int], str] = {}
-        self.aliases: dict[tuple[int, int], str] = {}
 
-    # -- errors --------------------------------------------------------------------------
     def path(self, extra: tuple[KeyPart, ...] = (), *, syntax: bool = False) -> str | None:
         """The key path being read; for a syntax error, the innermost open collection (the
         scanner reads ahead of the key it is in) and its current item."""
         parts: list[KeyPart] = []
-        for frame in self.frames:
-            if isinstance(frame.node, SequenceNode):
-                parts.append(len(frame.node.value))
-            elif frame.key is not None and not (syntax and frame is self.frames[-1]):
-                parts.append(frame.key)
-            else:
+        for i, (is_sequence, key) in enumerate(self.frames):
+            if not is_sequence and (key is None or (syntax and i == len(self.frames) - 1)):
                 break
+            parts.append(key)
         text = format_key_path((*parts, *extra))
         if len(text) > 120:  # keep both ends, cut between parts: a.b[0][0]...[0][0]
             head, tail = text[:50], text[-50:]
@@ -602,65 +531,89 @@ class _GuardedComposer(Composer):
         return text or None
 
     def fail(self, message: str, mark: Any, extra: tuple[KeyPart, ...] = ()) -> ConfigError:
+        key = self.path(extra)
         return ConfigError(
-            message,
-            path=self.file,
-            line=mark.line + 1,
-            column=mark.column + 1,
-            key=self.path(extra),
+            message, path=self.file, line=mark.line + 1, column=mark.column + 1, key=key
         )
 
-    # -- the document --------------------------------------------------------------------
-    def get_single_node(self) -> Any:
-        try:
-            self.parser.get_event()  # stream start
-            document = None
-            if not self.parser.check_event(StreamEndEvent):
-                event = self.parser.peek_event()
-                version = getattr(event, "version", None)
-                if version is not None and tuple(version) != (1, 2):
-                    raise self.fail(
-                        f"unsupported %YAML {'.'.join(map(str, version))} directive: "
-                        "dexik reads YAML 1.2 only (remove the directive)",
-                        event.start_mark,
-                    )
-                document = self.compose_document()
-            if not self.parser.check_event(StreamEndEvent):
-                raise self.fail(
-                    "expected a single YAML document, found a second one "
-                    "(remove the '---' separator or split the file)",
-                    self.parser.get_event().start_mark,
-                )
-            self.parser.get_event()
-        except YAMLError as exc:
-            exc.dexik_key = self.path(syntax=True)  # type: ignore[attr-defined]
-            raise
-        return document
+    def compose_document(self) -> Any:
+        event = self.parser.peek_event()
+        if tuple(getattr(event, "version", None) or (1, 2)) != (1, 2):
+            raise self.fail(
+                f"unsupported %YAML {'.'.join(map(str, event.version))} directive: "
+                "dexik reads YAML 1.2 only (remove the directive)",
+                event.start_mark,
+            )
+        return super().compose_document()
 
     def compose_node(self, parent: Any, index: Any) -> Any:
+        if parent is not None:  # the key or index being read in the enclosing collection
+            if isinstance(index, YamlNode) and not isinstance(index, ScalarNode):
+                got = "a mapping" if isinstance(index, MappingNode) else "a list"
+                raise self.fail(
+                    f"mapping keys must be single values, got {got} as a key", index.start_mark
+                )
+            self.frames[-1][1] = _construct(index) if isinstance(index, ScalarNode) else index
         event = self.parser.peek_event()
-        mark = event.start_mark
         if isinstance(event, AliasEvent):
-            self.parser.get_event()
-            return self._alias(event.anchor, mark)
+            node = self._alias(self.parser.get_event().anchor, event.start_mark)
+        else:
+            node = self._compose(parent, index, event)
+        if isinstance(parent, SequenceNode):
+            self.frames[-1][1] = index + 1
+        elif parent is not None:
+            self.frames[-1][1] = None
+        return node
+
+    def _compose(self, parent: Any, index: Any, event: Any) -> Any:
+        mark, tag = event.start_mark, event.tag
         collection = isinstance(event, (SequenceStartEvent, MappingStartEvent))
         self._check_tag(event, collection)
         self._count(1, mark)
-        if collection and len(self.frames) + 1 > self.max_depth:
-            raise self.fail(
-                f"collections nested deeper than the limit of {self.max_depth} levels", mark
-            )
+        if collection:
+            if len(self.frames) >= self.max_depth:
+                msg = f"collections nested deeper than the limit of {self.max_depth} levels"
+                raise self.fail(msg, mark)
+            self.frames.append([isinstance(event, SequenceStartEvent), 0])
         node = super().compose_node(parent, index)
+        if collection:
+            self.frames.pop()
+        if isinstance(node, MappingNode):
+            self._check_mapping(node)
         if isinstance(node, ScalarNode):
-            if _tag_text(event.tag) == "!":  # the non-specific tag: a string (YAML 1.2, 6.9.1)
-                node.ctag = Tag(suffix=_TAG_STR)
+            if tag == "!":  # the non-specific tag: a string (YAML 1.2, section 6.9.1)
+                node.ctag = Tag(suffix=_STR)
             self.sizes[id(node)] = (1, 0)
-        else:
-            children = node.value if isinstance(node, SequenceNode) else [v for _, v in node.value]
-            sizes = [self.sizes[id(c)] for c in children]
-            total = 1 + sum(s[0] for s in sizes)
-            self.sizes[id(node)] = (total, 1 + max((s[1] for s in sizes), default=0))
+            return node
+        children = node.value if isinstance(node, SequenceNode) else [v for _, v in node.value]
+        sizes = [self.sizes[id(c)] for c in children]
+        total = 1 + sum(s[0] for s in sizes)
+        self.sizes[id(node)] = (total, 1 + max((s[1] for s in sizes), default=0))
         return node
+
+    def _check_mapping(self, node: MappingNode) -> None:
+        seen: dict[Any, Any] = {}
+        for key, value in node.value:
+            name, mark = _construct(key), key.start_mark
+            if key.tag == _MERGE:
+                items = value.value if isinstance(value, SequenceNode) else [value]
+                if not all(isinstance(v, MappingNode) for v in items):
+                    msg = "the merge key '<<' needs a mapping or a list of mappings"
+                    raise self.fail(msg, value.start_mark, (name,))
+            elif name in seen:
+                first = seen[name]
+                raise self.fail(
+                    f"duplicate key {describe_value(name)}: first defined at line "
+                    f"{first.line + 1}, column {first.column + 1}, again at line {mark.line + 1}, "
+                    f"column {mark.column + 1}",
+                    mark,
+                    (name,),
+                )
+            seen[name] = mark
+            if isinstance(value, ScalarNode) and value.value == "" and value.style is None:
+                # an empty value starts where the next token is, often lines below: locate it
+                # where the key ends (the ':')
+                value.start_mark = key.end_mark
 
     def _count(self, n: int, mark: Any, what: str = "") -> None:
         self.count += n
@@ -675,7 +628,7 @@ class _GuardedComposer(Composer):
         target = self.anchors.get(name)
         if target is None:
             raise self.fail(f"undefined alias *{name} (no anchor &{name} before it)", mark)
-        if any(frame.node is target for frame in self.frames):
+        if target.end_mark is None:  # a collection still being read
             raise self.fail(
                 f"recursive alias *{name}: it refers to a collection that contains it", mark
             )
@@ -685,132 +638,52 @@ class _GuardedComposer(Composer):
             raise self.fail(
                 f"alias *{name} nests collections deeper than the limit of {self.max_depth}", mark
             )
-        # the use gets a node of its own (its children stay shared): located where it is written
         use = copy.copy(target)
-        use.start_mark, use.anchor = mark, None
+        use.start_mark, use.anchor = mark, target
         self.sizes[id(use)] = (size, depth)
-        at = target.start_mark
-        self.aliases[(mark.line + 1, mark.column + 1)] = (
-            f"*{name} (anchored at line {at.line + 1}, column {at.column + 1})"
-        )
         return use
 
     def _check_tag(self, event: Any, collection: bool) -> None:
-        tag = _tag_text(event.tag)
+        tag = event.tag
         if tag in (None, "!"):
             return
         kind = "scalar"
         if collection:
             kind = "sequence" if isinstance(event, SequenceStartEvent) else "mapping"
-            if tag == (_TAG_SEQ if kind == "sequence" else _TAG_MAP):
+            if tag == (_SEQ if kind == "sequence" else _MAP):
                 return
-        elif tag in _SCALAR_TAGS:
-            text, mark = event.value, event.start_mark
-            if tag != _TAG_STR and not (
-                _RE_CORE[tag].match(text) or (tag == _TAG_FLOAT and _RE_CORE[_TAG_INT].match(text))
+        elif tag in (_STR, _INT, _FLOAT, _BOOL, _NULL):
+            text, short = event.value, _short_tag(tag)
+            if (
+                tag == _STR
+                or _RE_CORE[tag].match(text)
+                or (tag == _FLOAT and _RE_CORE[_INT].match(text))
             ):
-                what = {_TAG_BOOL: "true or false", _TAG_NULL: "null or ~"}.get(tag)
-                raise self.fail(
-                    f"{text!r} is not a YAML 1.2 {_short_tag(tag)[2:]} (expected {what})"
-                    if what
-                    else f"{text!r} is not a valid {_short_tag(tag)} value",
-                    mark,
-                )
-            self.tags[(mark.line + 1, mark.column + 1)] = _short_tag(tag)
-            return
+                return
+            what = {_BOOL: "true or false", _NULL: "null or ~"}.get(tag)
+            raise self.fail(
+                f"{text!r} is not a YAML 1.2 {short[2:]} (expected {what})"
+                if what
+                else f"{text!r} is not a valid {short} value",
+                event.start_mark,
+            )
         short = _short_tag(tag)
         if short.startswith("!!python"):
             why = "python tags are never constructed (safe loading)"
-        elif tag.startswith(_CORE):
-            why = f"not a YAML 1.2 core tag for a {kind}"
         else:
-            why = "unknown tag"
+            why = (
+                f"not a YAML 1.2 core tag for a {kind}" if tag.startswith(_CORE) else "unknown tag"
+            )
         raise self.fail(
             f"tag {short} is not allowed: {why}; allowed tags: "
             "!!str, !!int, !!float, !!bool, !!null, !!map, !!seq",
             event.start_mark,
         )
 
-    # -- collections ---------------------------------------------------------------------
-    def _open(self, kind: Any, anchor: Any) -> Any:
-        start = self.parser.get_event()
-        tag = start.ctag
-        if tag is None or str(tag) == "!":
-            tag = self.resolver.resolve(kind, None, start.implicit)
-        node = kind(tag, [], start.start_mark, None, flow_style=start.flow_style, anchor=anchor)
-        if anchor is not None:
-            self.anchors[anchor] = node
-        self.frames.append(_Frame(node))
-        return node
-
-    def _close(self, node: Any) -> Any:
-        self.frames.pop()
-        node.end_mark = self.parser.get_event().end_mark
-        return node
-
-    def compose_sequence_node(self, anchor: Any) -> Any:
-        node = self._open(SequenceNode, anchor)
-        while not self.parser.check_event(SequenceEndEvent):
-            node.value.append(self.compose_node(node, len(node.value)))
-        return self._close(node)
-
-    def compose_mapping_node(self, anchor: Any) -> Any:
-        node = self._open(MappingNode, anchor)
-        frame = self.frames[-1]
-        seen: dict[Any, Any] = {}
-        while not self.parser.check_event(MappingEndEvent):
-            key = self.compose_node(node, None)
-            mark = key.start_mark
-            if not isinstance(key, ScalarNode):
-                got = (
-                    "a mapping"
-                    if isinstance(key, MappingNode)
-                    else f"a list of {len(key.value)} items"
-                )
-                raise self.fail(f"mapping keys must be single values, got {got} as a key", mark)
-            name = (
-                key.value
-                if key.style or str(key.tag) != _TAG_INT
-                else int(resolve_plain_scalar(key.value))
-            )
-            merge = str(key.tag) == _TAG_MERGE
-            if name in seen and not merge:
-                first = seen[name]
-                raise self.fail(
-                    f"duplicate key {describe_value(name)}: first defined at line "
-                    f"{first.line + 1}, column {first.column + 1}, again at line {mark.line + 1}, "
-                    f"column {mark.column + 1}",
-                    mark,
-                    (name,),
-                )
-            seen[name] = mark
-            frame.key = name
-            value = self.compose_node(node, key)
-            if merge and not (
-                isinstance(value, MappingNode)
-                or (
-                    isinstance(value, SequenceNode)
-                    and all(isinstance(v, MappingNode) for v in value.value)
-                )
-            ):
-                raise self.fail(
-                    "the merge key '<<' needs a mapping or a list of mappings", value.start_mark
-                )
-            if isinstance(value, ScalarNode) and value.value == "" and not value.style:
-                # an empty value starts where the next token is, often lines below: locate it
-                # where the key ends (the ':')
-                value.start_mark = key.end_mark
-                self.empty.add((key.end_mark.line + 1, key.end_mark.column + 1))
-            frame.key = None
-            node.value.append((key, value))
-        return self._close(node)
-
 
 def _line_column(text: str, position: int) -> tuple[int, int]:
     before = text[:position]
-    line = before.count("\n") + 1
-    column = position - (before.rfind("\n") + 1) + 1
-    return line, column
+    return before.count("\n") + 1, position - (before.rfind("\n") + 1) + 1
 
 
 def _read_source(
@@ -818,46 +691,37 @@ def _read_source(
 ) -> tuple[str, str]:
     """Return ``(text, display name)``, enforcing the size limit before parsing."""
     path: str | None = None
-    if isinstance(source, os.PathLike):
-        path = os.fspath(source)
-    elif (
+    if isinstance(source, os.PathLike) or (
         isinstance(source, str)
         and "\n" not in source
         and (source.endswith((".yaml", ".yml")) or os.path.isfile(source))
     ):
-        path = source
+        path = os.fspath(source)
+    name = filename or path or "<string>"
+    what = "file" if path else "text"
     if path is not None:
-        name = filename or path
         try:
             size = os.path.getsize(path)
             if size > max_bytes:
                 raise ConfigError(
-                    f"file is {size} bytes, larger than the limit of {max_bytes} bytes",
-                    path=name,
+                    f"file is {size} bytes, larger than the limit of {max_bytes} bytes", path=name
                 )
             with open(path, "rb") as handle:
                 data = handle.read(max_bytes + 1)
         except OSError as exc:
             raise ConfigError(f"cannot read the file: {exc.strerror or exc}", path=name) from exc
+    elif isinstance(source, str):
+        data = source.encode("utf-8", errors="surrogatepass")
+    elif isinstance(source, (bytes, bytearray)):
+        data = bytes(source)
     else:
-        name = filename or "<string>"
-        if isinstance(source, str):
-            if len(source) > max_bytes:
-                raise ConfigError(f"text is longer than the limit of {max_bytes} bytes", path=name)
-            data = source.encode("utf-8", errors="surrogatepass")
-        elif isinstance(source, (bytes, bytearray)):
-            data = bytes(source)
-        else:
-            raise ConfigError(
-                f"expected a path, YAML text or bytes, got {type(source).__name__}", path=name
-            )
-    if len(data) > max_bytes:
         raise ConfigError(
-            f"{'file' if path else 'text'} is larger than the limit of {max_bytes} bytes",
-            path=name,
+            f"expected a path, YAML text or bytes, got {type(source).__name__}", path=name
         )
+    if len(data) > max_bytes:
+        raise ConfigError(f"{what} is larger than the limit of {max_bytes} bytes", path=name)
     try:
-        text = data.decode("utf-8-sig")
+        return data.decode("utf-8-sig"), name
     except UnicodeDecodeError as exc:
         good = data[: exc.start].decode("utf-8-sig", errors="replace")
         line, column = _line_column(good, len(good))
@@ -867,71 +731,60 @@ def _read_source(
             line=line,
             column=column,
         ) from exc
-    return text, name
 
 
-def _syntax_hint(problem: str) -> str:
-    """What usually causes a parser's ``problem``, as a parenthesized hint (or ``""``)."""
-    if "'\\t'" in problem:
-        return " (YAML does not allow tabs for indentation: indent with spaces)"
-    if "mapping values are not allowed" in problem:
-        return (
-            " (a key indented deeper than the keys above it, or a ': ' inside a plain value: "
-            "fix the indentation or quote the value)"
-        )
-    return ""
+_SYNTAX_HINTS = {
+    "'\\t'": " (YAML does not allow tabs for indentation: indent with spaces)",
+    "mapping values are not allowed": " (a key indented deeper than the keys above it, or a "
+    "': ' inside a plain value: fix the indentation or quote the value)",
+}
 
 
-def _syntax_error(exc: YAMLError, text: str, name: str, *, key: str | None = None) -> ConfigError:
-    if isinstance(exc, MarkedYAMLError) and exc.problem_mark is not None:
-        mark = exc.problem_mark
-        reason = str(exc.problem or "syntax error")
-        reason += _syntax_hint(reason)
-        if exc.context:
-            context = str(exc.context)
-            if exc.context_mark is not None:
-                context += f" started at line {exc.context_mark.line + 1}, column "
-                context += f"{exc.context_mark.column + 1}"
-            reason += f" ({context})"
-        return ConfigError(
-            "YAML syntax error: " + reason.replace("\n", " "),
-            path=name,
-            line=mark.line + 1,
-            column=mark.column + 1,
-            key=key,
-        )
+def _syntax_error(exc: YAMLError, text: str, name: str, key: str | None) -> ConfigError:
+    """A located :class:`ConfigError` for one of ruamel's scanner, parser or composer errors."""
     if isinstance(exc, ReaderError):
         line, column = _line_column(text, int(exc.position))
         char = exc.character
         shown = f"#x{char:04x}" if isinstance(char, int) else repr(char)
-        return ConfigError(
-            f"YAML syntax error: unacceptable character {shown}: {exc.reason}",
-            path=name,
-            line=line,
-            column=column,
+        reason = f"unacceptable character {shown}: {exc.reason}"
+        return ConfigError(f"YAML syntax error: {reason}", path=name, line=line, column=column)
+    if not (isinstance(exc, MarkedYAMLError) and exc.problem_mark is not None):
+        first = str(exc).strip().splitlines()
+        return ConfigError(f"YAML syntax error: {first[0] if first else exc!r}", path=name)
+    mark, reason = exc.problem_mark, str(exc.problem or "syntax error")
+    if reason == "but found another document":  # ruamel's composer, one document only
+        reason = (
+            "expected a single YAML document, found a second one "
+            "(remove the '---' separator or split the file)"
         )
-    first = str(exc).strip().splitlines()
-    return ConfigError(f"YAML syntax error: {first[0] if first else type(exc).__name__}", path=name)
+        return ConfigError(reason, path=name, line=mark.line + 1, column=mark.column + 1)
+    reason += "".join(hint for cue, hint in _SYNTAX_HINTS.items() if cue in reason)
+    if exc.context:
+        context, at = str(exc.context), exc.context_mark
+        if at is not None:
+            context += f" started at line {at.line + 1}, column {at.column + 1}"
+        reason += f" ({context})"
+    return ConfigError(
+        "YAML syntax error: " + reason.replace("\n", " "),
+        path=name,
+        line=mark.line + 1,
+        column=mark.column + 1,
+        key=key,
+    )
 
 
 def _parse(text: str, name: str, max_nodes: int, max_depth: int) -> Node:
     yaml = YAML(typ="rt", pure=True)
-    yaml.Resolver = _CoreResolver
+    yaml.Resolver, yaml.Composer = _CoreResolver, _Composer
     yaml.Scanner, yaml.Parser = Scanner, Parser  # the comment-gathering ones are 1.5x slower
-    yaml.Composer = _GuardedComposer
-    yaml.preserve_quotes = True
-    yaml.allow_duplicate_keys = True  # never reached: the composer refuses them, located
     yaml.dexik_limits = (name, max_nodes, max_depth)  # type: ignore[attr-defined]
     try:
-        data = yaml.load(text)
+        root = yaml.compose(text)
     except YAMLError as exc:
-        raise _syntax_error(exc, text, name, key=getattr(exc, "dexik_key", None)) from None
-    composer = yaml.composer
-    doc = _Doc(name, frozenset(composer.empty), composer.tags, composer.aliases)
-    lc = getattr(data, "lc", None)
-    if lc is None:
-        return Node(doc, data, (), 1, 1)
-    return Node(doc, data, (), lc.line + 1, lc.col + 1)
+        raise _syntax_error(exc, text, name, yaml.composer.path(syntax=True)) from None
+    if root is None:  # an empty document: null, at its start
+        root = ScalarNode(_NULL, "", StreamMark(name, 0, 0, 0), None)
+    return Node(_Doc(name), root)
 
 
 def load_yaml(
@@ -960,9 +813,6 @@ def load_yaml(
 # Includes
 # --------------------------------------------------------------------------------------------
 
-INCLUDE = "include"
-"""The top-level key that reads another file's top-level keys in at its place."""
-
 
 def _include_path(node: Node) -> Path:
     value = node[INCLUDE]
@@ -986,8 +836,7 @@ def resolve_includes(node: Node, *, _chain: tuple[Path, ...] = ()) -> Node:
     if not (node.is_mapping and INCLUDE in node) or node.parts:
         return node
     path = _include_path(node)
-    here = Path(node.file).resolve()
-    chain = _chain or (here,)
+    chain = _chain or (Path(node.file).resolve(),)
     if path.resolve() in chain:
         names = " -> ".join(str(p) for p in (*chain, path))
         raise node.error(f"include cycle: {names}", key=INCLUDE)
@@ -1003,20 +852,12 @@ def resolve_includes(node: Node, *, _chain: tuple[Path, ...] = ()) -> Node:
             f"got {included.describe()}",
             key=INCLUDE,
         )
-    merged = CommentedMap()
-    sources = dict(node._doc.includes)
-
-    def put(key: Any, value: Node, container: Any) -> None:
-        merged[key] = value._value
-        where = _lc(container, key)
-        if where is not None:
-            merged.lc.add_kv_line_col(key, where)
-
-    for key, owner in node.items():
+    pairs, sources = [], dict(node._doc.includes)
+    for key, pair in node._entries().items():
         if key != INCLUDE:
-            put(key, owner, node._value)
+            pairs.append(pair)
             continue
-        for inner, value in included.items():
+        for inner, inner_pair in included._entries().items():
             if inner in node:
                 file, line, column = included.key_location(inner)
                 raise node.error(
@@ -1024,10 +865,11 @@ def resolve_includes(node: Node, *, _chain: tuple[Path, ...] = ()) -> Node:
                     "give it in one place",
                     key=inner,
                 )
-            put(inner, value, included._value)
+            pairs.append(inner_pair)
             sources[inner] = included._doc.source((inner,))
-    doc = dataclasses.replace(node._doc, includes=sources)
-    return Node(doc, merged, (), node.line, node.column)
+    merged = copy.copy(node._value)
+    merged.value = pairs
+    return Node(dataclasses.replace(node._doc, includes=sources), merged)
 
 
 def inline_includes(path: str | os.PathLike[str]) -> str:
@@ -1054,42 +896,32 @@ def inline_includes(path: str | os.PathLike[str]) -> str:
 # --------------------------------------------------------------------------------------------
 
 
-def _shallow(container: Any) -> Any:
-    """A copy of one loaded mapping or list that keeps its line/column data."""
-    new = type(container)()
-    if isinstance(container, Mapping):
-        for key in container:
-            new[key] = container[key]
-    else:
-        new.extend(container)
-    if hasattr(container, "copy_attributes"):
-        container.copy_attributes(new)
-    return new
-
-
 def _set_path(
     node: Node, parts: tuple[KeyPart, ...], new: Any, *, origin: str, allow_new: bool
 ) -> Any:
-    """The value of ``node`` with ``parts`` (relative to it) replaced by ``new``."""
+    """The graph node of ``node`` with ``parts`` (relative to it) replaced by ``new``."""
     if not parts:
         return new
     part, rest = parts[0], parts[1:]
     here = node.path or "the top level"
     defined = f" (at {node.location()})" if node.line is not None else ""
-    copy = _shallow(node._value) if not node.is_scalar else {}
+    out = copy.copy(node._value)
     if node.is_mapping:
-        if part not in node:
-            if not (allow_new and all(isinstance(p, str) for p in parts)):
-                what = f"index [{part}]" if isinstance(part, int) else f"key {part!r}"
-                raise ConfigError(
-                    f"unknown {what} in {here}{defined}{_suggest(part, node.keys())}", path=origin
-                )
+        pairs = node._entries()
+        if part in pairs:
+            value = _set_path(node[part], rest, new, origin=origin, allow_new=allow_new)
+            pairs[part] = (pairs[part][0], value)
+        elif allow_new and all(isinstance(p, str) for p in parts):
             for name in reversed(rest):
-                new = {name: new}
-            copy[part] = new
-            return copy
-        copy[part] = _set_path(node[part], rest, new, origin=origin, allow_new=allow_new)
-        return copy
+                new = MappingNode(_MAP, [(ScalarNode(_STR, name, None, None), new)], None, None)
+            pairs[part] = (ScalarNode(_STR, part, None, None), new)
+        else:
+            what = f"index [{part}]" if isinstance(part, int) else f"key {part!r}"
+            raise ConfigError(
+                f"unknown {what} in {here}{defined}{_suggest(part, list(pairs))}", path=origin
+            )
+        out.value = list(pairs.values())
+        return out
     if node.is_sequence:
         n = len(node)
         if not isinstance(part, int) or isinstance(part, bool):
@@ -1103,8 +935,9 @@ def _set_path(
             raise ConfigError(
                 f"index [{part}] out of range in {here}{defined}: {n} items ({valid})", path=origin
             )
-        copy[part % n] = _set_path(node[part], rest, new, origin=origin, allow_new=allow_new)
-        return copy
+        out.value = list(out.value)
+        out.value[part] = _set_path(node[part], rest, new, origin=origin, allow_new=allow_new)
+        return out
     raise ConfigError(
         f"cannot go into {here}{defined}: it is a single value ({node.describe()}), "
         "not a mapping or a list",
@@ -1166,7 +999,7 @@ def apply_overrides(node_or_data: Any, overrides: Iterable[str], *, allow_new: b
         full = (*root.parts, *_index_path(root, parts))
         origins = {p: o for p, o in root._doc.origins.items() if p[: len(full)] != full}
         doc = dataclasses.replace(root._doc, origins={**origins, full: origin})
-        root = Node(doc, new, root.parts, root.line, root.column)
+        root = Node(doc, new, root.parts)
         logger.debug("override %s applied", item)
     return root if as_node else root.to_python()
 
@@ -1175,15 +1008,25 @@ def apply_overrides(node_or_data: Any, overrides: Iterable[str], *, allow_new: b
 # Dumping
 # --------------------------------------------------------------------------------------------
 
-_RE_YAML11_AMBIGUOUS = re.compile(
-    r"(y|Y|yes|Yes|YES|n|N|no|No|NO|on|On|ON|off|Off|OFF|=|<<)"  # YAML 1.1 bools, value, merge
-    r"|[-+.]?[0-9].*"  # anything number-like: sexagesimal, 0b.., 1_000, dates, versions
-    r"|[-+]?\.(inf|Inf|INF|nan|NaN|NAN)"
+
+class _DumpResolver(_CoreResolver):
+    """The core schema plus what a YAML 1.1 reader takes for something else than a string
+    (``off``, ``y``, ``=``, anything number-like: sexagesimal, ``1_000``, dates, versions), so
+    that ruamel's emitter quotes such strings."""
+
+
+_DumpResolver.add_implicit_resolver_base(
+    _BOOL,
+    re.compile(
+        r"(?:y|Y|yes|Yes|YES|n|N|no|No|NO|on|On|ON|off|Off|OFF|=|<<|[-+.]?[0-9].*"
+        r"|[-+]?\.(inf|Inf|INF|nan|NaN|NAN))\Z"
+    ),
+    None,
 )
 
 
 class _Representer(SafeRepresenter):
-    """Plain data only, block mappings, flow lists of scalars, ambiguous strings quoted."""
+    """Plain data only, keys in order, block mappings, flow lists of scalars, no anchors."""
 
     def __init__(self, *args: Any, **kwargs: Any) -> None:
         super().__init__(*args, **kwargs)
@@ -1193,31 +1036,23 @@ class _Representer(SafeRepresenter):
         return True
 
     def represent_plain_str(self, data: str) -> Any:
-        quote = not isinstance(resolve_plain_scalar(data), str) or bool(
-            _RE_YAML11_AMBIGUOUS.fullmatch(data)
-        )
-        style = "'" if quote else None
-        if any(c in "\x85\u2028\u2029" for c in data):  # line breaks for the reader: escape
-            style = '"'
-        return self.represent_scalar(_TAG_STR, data, style=style)
+        line_break = any(c in "\x85\u2028\u2029" for c in data)  # escaped, for the reader
+        return self.represent_scalar(_STR, data, style='"' if line_break else None)
 
     def represent_plain_float(self, data: float) -> Any:
-        if math.isnan(data):
-            text = ".nan"
-        elif math.isinf(data):
-            text = ".inf" if data > 0 else "-.inf"
-        else:
-            text = repr(data).lower()
-            if "." not in text and "e" in text:  # 1e-06 -> 1.0e-06, also valid YAML 1.1
-                text = text.replace("e", ".0e", 1)
-        return self.represent_scalar(_TAG_FLOAT, text)
+        text = repr(data).lower()
+        if not math.isfinite(data):
+            text = ".nan" if math.isnan(data) else ".inf" if data > 0 else "-.inf"
+        elif "." not in text and "e" in text:  # 1e-06 -> 1.0e-06, also valid YAML 1.1
+            text = text.replace("e", ".0e", 1)
+        return self.represent_scalar(_FLOAT, text)
 
     def represent_plain_dict(self, data: dict[Any, Any]) -> Any:
-        return self.represent_mapping(_TAG_MAP, data, flow_style=False)
+        return self.represent_mapping(_MAP, data, flow_style=False)
 
     def represent_plain_list(self, data: list[Any]) -> Any:
         flat = all(v is None or isinstance(v, (bool, int, float)) for v in data)
-        return self.represent_sequence(_TAG_SEQ, data, flow_style=bool(data) and flat)
+        return self.represent_sequence(_SEQ, data, flow_style=bool(data) and flat)
 
 
 _Representer.add_representer(str, _Representer.represent_plain_str)
@@ -1235,12 +1070,10 @@ def dump_yaml(data: Any, *, sort_keys: bool = False) -> str:
     are quoted, floats keep a decimal point (``1.0e-06``), NaN and infinities are written
     ``.nan`` and ``.inf``. The output reads back with :func:`load_yaml` to equal data.
     """
-    plain = _plain(data.to_python() if isinstance(data, Node) else data, "<dump>", (), sort_keys)
+    plain = _plain(data.to_python() if isinstance(data, Node) else data, "<dump>", sort_keys)
     yaml = YAML(typ="safe", pure=True)
-    yaml.Representer = _Representer
-    yaml.default_flow_style = False
-    yaml.allow_unicode = True
-    yaml.width = 4096
+    yaml.Representer, yaml.Resolver = _Representer, _DumpResolver
+    yaml.default_flow_style, yaml.allow_unicode, yaml.width = False, True, 4096
     yaml.indent(mapping=2, sequence=4, offset=2)
     stream = io.StringIO()
     yaml.dump(plain, stream)
