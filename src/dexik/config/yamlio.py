@@ -1,21 +1,18 @@
 """Safe YAML 1.2 loading on ruamel.yaml: exact locations, limits, includes, ``--set`` overrides
 and dumping.
 
-ruamel.yaml scans, parses and composes a document into its representation graph (nodes with their
-tag, style and start mark, nothing constructed); :class:`Node` is a read-only located view of it.
-dexik's composer adds, while the document is read:
+ruamel.yaml's round-trip loader scans, parses and composes a document into its representation
+graph (nodes with tag, style and a start mark naming file, line and column); nothing is
+constructed, and :class:`Node` is a read-only located view of the graph. While the document is
+read, dexik's composer refuses every tag but the YAML 1.2 core ones (``!!python/...`` included:
+it is never constructed), duplicate keys (naming both lines), undefined and recursive aliases,
+more than ``max_nodes`` nodes *after* alias expansion ("billion laughs" stop while reading,
+nothing is expanded) and nesting deeper than ``max_depth``; files over ``max_bytes`` are refused
+before parsing. Plain scalars follow the YAML 1.2 core schema (YAML 1.2.2, section 10.3.2):
+``1e-6`` is a float; ``yes``, ``off``, ``0:44``, ``1_000``, ``0b101`` are strings. The merge key
+``<<`` is supported. Errors read::
 
-* Only the YAML 1.2 core tags (``!!str``, ``!!int``, ``!!float``, ``!!bool``, ``!!null``,
-  ``!!map``, ``!!seq`` and ``!``) are accepted; any other tag, in particular ``!!python/...``,
-  is a :class:`~dexik.exceptions.ConfigError` at its ``line:column`` and is never constructed.
-* Plain scalars are resolved with the YAML 1.2 *core schema* (YAML 1.2.2, section 10.3.2):
-  ``1e-6`` is a float; ``yes``, ``off``, ``0:44``, ``1_000``, ``0b101`` are strings.
-* Duplicate keys are errors naming both lines; the merge key ``<<`` is supported.
-* Limits against hostile input: file size (``max_bytes``, 2 MiB), the number of nodes *after*
-  alias expansion (``max_nodes``, 200 000: "billion laughs" alias bombs stop while the document
-  is read, nothing is expanded), the nesting depth (``max_depth``); recursive aliases are refused.
-
-Errors read ``configs/x.yaml:12:7: tasks[2].gain.scale: expected a number > 0, got -3``.
+    configs/x.yaml:12:7: tasks[2].gain.scale: expected a number > 0, got -3
 """
 
 from __future__ import annotations
@@ -29,9 +26,9 @@ import math
 import os
 import re
 from collections.abc import Hashable, Iterable, Iterator, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any
 
 from ruamel.yaml import YAML
 from ruamel.yaml.composer import Composer
@@ -59,14 +56,13 @@ MAX_DEPTH = 100
 INCLUDE = "include"
 """The top-level key that reads another file's top-level keys in at its place."""
 
-Kind = Literal["mapping", "sequence", "scalar"]
 KeyPart = Hashable  # a mapping key (usually str) or a sequence index (int)
 
 _CORE = "tag:yaml.org,2002:"
-_STR, _INT, _FLOAT, _BOOL, _NULL = (_CORE + t for t in ("str", "int", "float", "bool", "null"))
-_MAP, _SEQ, _MERGE = _CORE + "map", _CORE + "seq", _CORE + "merge"
-_IDENT = re.compile(r"[A-Za-z_][A-Za-z0-9_\-]*")
-_RE_CORE = {  # YAML 1.2 core schema, section 10.3.2 of the YAML 1.2.2 specification
+_STR, _INT, _FLOAT, _BOOL, _NULL, _MAP, _SEQ, _MERGE = (
+    _CORE + name for name in ("str", "int", "float", "bool", "null", "map", "seq", "merge")
+)
+_RE_CORE = {  # the YAML 1.2 core schema, YAML 1.2.2 section 10.3.2
     tag: re.compile(f"(?:{pattern})\\Z")
     for tag, pattern in {
         _NULL: r"~|null|Null|NULL|",
@@ -96,18 +92,13 @@ for _tag, _regex in _RE_CORE.items():
 
 
 def _construct(node: ScalarNode) -> Any:
-    """The value of a scalar node from its (resolved or checked explicit) core tag and text."""
-    tag, text = node.tag, node.value
-    if tag == _NULL:
-        return None
-    if tag == _BOOL:
-        return text.lower() == "true"
+    """The value of a scalar node from its core tag (resolved, or explicit and checked)."""
+    tag, text = str(node.tag), node.value
     if tag == _INT:
         return int(text, 8 if text.startswith("0o") else 16 if text.startswith("0x") else 10)
     if tag == _FLOAT:
-        low = text.lower()
-        return math.nan if "nan" in low else float(low.replace(".inf", "inf"))
-    return text
+        return math.nan if "nan" in text.lower() else float(text.lower().replace(".inf", "inf"))
+    return {_NULL: None, _BOOL: text.lower() == "true"}.get(tag, text)
 
 
 def resolve_plain_scalar(text: str) -> Any:
@@ -136,21 +127,17 @@ def _plain(data: Any, file: str, sort_keys: bool = False, _stack: tuple[int, ...
         if sort_keys:
             items.sort(key=lambda kv: (type(kv[0]).__name__, str(kv[0])))
         return {k: _plain(v, file, sort_keys, _stack) for k, v in items}
-    if data is None:
-        return None
-    for kind in (bool, int, float, str):  # also IntEnum, str subclasses, ...
-        if isinstance(data, kind):
-            return kind(data)
-    raise ConfigError(
-        f"cannot use a value of type {type(data).__name__} in a configuration "
-        "(expected null, bool, int, float, str, list or mapping)",
-        path=file,
-    )
+    kind = next((t for t in (bool, int, float, str) if isinstance(data, t)), None)
+    if data is not None and kind is None:
+        raise ConfigError(
+            f"cannot use a value of type {type(data).__name__} in a configuration "
+            "(expected null, bool, int, float, str, list or mapping)",
+            path=file,
+        )
+    return data if kind is None else kind(data)  # IntEnum, str subclasses, ... as plain types
 
 
-# --------------------------------------------------------------------------------------------
 # Key paths and messages
-# --------------------------------------------------------------------------------------------
 
 
 def format_key_path(parts: Iterable[KeyPart]) -> str:
@@ -159,7 +146,7 @@ def format_key_path(parts: Iterable[KeyPart]) -> str:
     for part in parts:
         if isinstance(part, int) and not isinstance(part, bool):
             out += f"[{part}]"
-        elif isinstance(part, str) and _IDENT.fullmatch(part):
+        elif isinstance(part, str) and re.fullmatch(r"[A-Za-z_][A-Za-z0-9_\-]*", part):
             out += f".{part}" if out else part
         else:
             text = part if isinstance(part, str) else repr(part)
@@ -168,10 +155,8 @@ def format_key_path(parts: Iterable[KeyPart]) -> str:
 
 
 _PATH_TOKEN = re.compile(
-    r"""\.?(?P<key>[^.\[\]=\s"']+)"""
-    r"""|\[\s*(?P<index>-?[0-9]+)\s*\]"""
-    r"""|\[\s*"(?P<dq>(?:[^"\\]|\\.)*)"\s*\]"""
-    r"""|\[\s*'(?P<sq>[^']*)'\s*\]"""
+    r"""(?P<dot>\.)?(?P<key>[^.\[\]=\s"']+)|\[\s*(?:(?P<index>-?[0-9]+)"""
+    r"""|"(?P<dq>(?:[^"\\]|\\.)*)"|'(?P<sq>[^']*)')\s*\]"""
 )
 
 
@@ -185,38 +170,24 @@ def parse_key_path(text: str, *, origin: str | None = None) -> tuple[KeyPart, ..
         )
     while pos < len(text):
         match = _PATH_TOKEN.match(text, pos)
-        key = match.group("key") if match else None
-        if match is None or (key is not None and text[pos] == "." and pos == 0):
+        if match is None or (match["key"] is not None and bool(match["dot"]) != (pos > 0)):
             raise ConfigError(
-                f"malformed key path {text!r} at character {pos + 1} "
-                "(expected keys separated by '.', indices as [N], odd keys as [\"...\"])",
+                f"malformed key path {text!r} at character {pos + 1} (expected keys separated "
+                "by '.', indices as [N], odd keys as [\"...\"])",
                 path=origin,
             )
-        if key is not None and pos > 0 and text[pos] != ".":
-            raise ConfigError(
-                f"malformed key path {text!r} at character {pos + 1} (missing '.')", path=origin
-            )
-        if key is not None:
-            parts.append(key)
-        elif match.group("index") is not None:
-            parts.append(int(match.group("index")))
-        elif match.group("dq") is not None:
-            parts.append(re.sub(r"\\(.)", r"\1", match.group("dq")))
-        else:
-            parts.append(match.group("sq"))
+        key, index, dq = match["key"], match["index"], match["dq"]
+        parts.append(
+            key
+            if key is not None
+            else int(index)
+            if index is not None
+            else re.sub(r"\\(.)", r"\1", dq)
+            if dq is not None
+            else match["sq"]
+        )
         pos = match.end()
     return tuple(parts)
-
-
-def describe_value(value: Any) -> str:
-    """YAML-like rendering of a scalar for messages (strings quoted, ``.nan``, ``null``)."""
-    if value is None or isinstance(value, bool):
-        return {None: "null", True: "true", False: "false"}[value]
-    if isinstance(value, str):
-        return repr(value if len(value) <= 60 else value[:57] + "...")
-    if isinstance(value, float) and not math.isfinite(value):
-        return ".nan" if math.isnan(value) else ".inf" if value > 0 else "-.inf"
-    return repr(value)
 
 
 def describe_raw(value: Any) -> str:
@@ -225,7 +196,11 @@ def describe_raw(value: Any) -> str:
         return "a mapping" if value else "an empty mapping {}"
     if isinstance(value, list):
         return f"a list of {len(value)} item{'s' if len(value) != 1 else ''}"
-    return describe_value(value)
+    if value is None or isinstance(value, bool):
+        return {None: "null", True: "true", False: "false"}[value]
+    if isinstance(value, float) and not math.isfinite(value):
+        return ".nan" if math.isnan(value) else ".inf" if value > 0 else "-.inf"
+    return repr(value[:57] + "..." if isinstance(value, str) and len(value) > 60 else value)
 
 
 def did_you_mean(word: str, names: Sequence[str]) -> str | None:
@@ -233,8 +208,7 @@ def did_you_mean(word: str, names: Sequence[str]) -> str | None:
     case), else ``None``."""
     close = difflib.get_close_matches(word, list(names), n=3, cutoff=0.6)
     if not close:
-        lowered = {n.lower(): n for n in names}
-        close = [lowered[word.lower()]] if word.lower() in lowered else []
+        close = [n for n in names if n.lower() == word.lower()][:1]
     return ("did you mean " + " or ".join(repr(c) for c in close) + "?") if close else None
 
 
@@ -248,9 +222,34 @@ def _suggest(key: Any, valid: Sequence[Any], *, limit: int = 20) -> str:
     return (f"; {close}" if close else "") + f" (valid keys: {shown})"
 
 
-# --------------------------------------------------------------------------------------------
 # Node: a located view of ruamel's representation graph
-# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class _NoLine:
+    """The start mark of a value without source text (plain data, ``--set`` values)."""
+
+    name: str
+    line: None = None
+    column: None = None
+
+
+def _stamp(node: Any, mark: _NoLine) -> Any:
+    """``node`` with itself and everything under it located at ``mark``."""
+    node.start_mark = mark
+    pairs = node.value if isinstance(node, MappingNode) else ()
+    for child in node.value if isinstance(node, SequenceNode) else [c for p in pairs for c in p]:
+        _stamp(child, mark)
+    return node
+
+
+def _at(mark: Any) -> tuple[str, int | None, int | None]:
+    """``(file, line, column)`` of a start mark, 1-based."""
+    return (
+        (mark.name, None, None)
+        if mark.line is None
+        else (mark.name, mark.line + 1, mark.column + 1)
+    )
 
 
 def _pairs(node: MappingNode) -> dict[Any, tuple[ScalarNode, Any]]:
@@ -268,25 +267,12 @@ def _pairs(node: MappingNode) -> dict[Any, tuple[ScalarNode, Any]]:
     return {**merged, **own}
 
 
-@dataclass(frozen=True)
-class _Doc:
-    """What a document's nodes share: the file, the file each top-level key was read from by
-    ``include`` (:func:`resolve_includes`) and the key paths replaced by ``--set`` (with their
-    origin)."""
-
-    file: str
-    origins: Mapping[tuple[KeyPart, ...], str] = field(default_factory=dict)
-    includes: Mapping[KeyPart, str] = field(default_factory=dict)
-
-    def origin(self, parts: tuple[KeyPart, ...]) -> str | None:
-        if self.origins:
-            for n in range(len(parts), -1, -1):
-                if parts[:n] in self.origins:
-                    return self.origins[parts[:n]]
-        return None
-
-    def source(self, parts: tuple[KeyPart, ...]) -> str:
-        return self.includes.get(parts[0], self.file) if parts and self.includes else self.file
+def _python(node: Any) -> Any:
+    if isinstance(node, MappingNode):
+        return {k: _python(v) for k, (_, v) in _pairs(node).items()}
+    if isinstance(node, SequenceNode):
+        return [_python(v) for v in node.value]
+    return _construct(node)
 
 
 @dataclass(frozen=True, repr=False)
@@ -297,11 +283,10 @@ class Node:
     ``--set KEY=VALUE`` for an overridden value), ``line`` and ``column`` (1-based; ``None``
     without source text), ``parts`` (the key path as a tuple) and ``path`` (as text,
     ``tasks[2].gain.scale``). A mapping node supports ``node["key"]``, ``in``, ``len``,
-    ``keys()``, ``items()``, ``values()``; a sequence node ``node[i]``, ``len`` and iteration over
+    ``keys()``, ``items()``, ``get()``; a sequence node ``node[i]``, ``len`` and iteration over
     its items; a scalar node has ``.scalar``. ``to_python()`` returns plain data.
     """
 
-    _doc: _Doc
     _value: Any  # a ruamel.yaml ScalarNode, SequenceNode or MappingNode
     parts: tuple[KeyPart, ...] = ()
 
@@ -310,43 +295,36 @@ class Node:
         """Wrap plain Python data (no line numbers; errors name ``filename``)."""
         if isinstance(data, Node):
             return data
-        return cls(_Doc(filename), _Representer().represent_data(_plain(data, filename)))
+        return cls(_stamp(_Representer().represent_data(_plain(data, filename)), _NoLine(filename)))
 
-    # -- location ------------------------------------------------------------------------
     @property
-    def kind(self) -> Kind:
-        if isinstance(self._value, MappingNode):
-            return "mapping"
-        return "sequence" if isinstance(self._value, SequenceNode) else "scalar"
+    def kind(self) -> str:
+        return {MappingNode: "mapping", SequenceNode: "sequence"}.get(type(self._value), "scalar")
 
     @property
     def file(self) -> str:
-        return self._doc.origin(self.parts) or self._doc.source(self.parts)
+        return str(self._value.start_mark.name)
+
+    @property
+    def line(self) -> int | None:
+        return _at(self._value.start_mark)[1]
+
+    @property
+    def column(self) -> int | None:
+        return _at(self._value.start_mark)[2]
 
     @property
     def path(self) -> str:
         return format_key_path(self.parts)
 
     @property
-    def _mark(self) -> Any:
-        return None if self._doc.origin(self.parts) else self._value.start_mark
-
-    @property
-    def line(self) -> int | None:
-        return None if self._mark is None else self._mark.line + 1
-
-    @property
-    def column(self) -> int | None:
-        return None if self._mark is None else self._mark.column + 1
-
-    @property
     def alias(self) -> str | None:
         """``"*name (anchored at line L, column C)"`` if this value was written as an alias."""
         target = self._value.anchor  # an alias's node holds the anchored node (see _Composer)
-        if not isinstance(target, YamlNode) or self._mark is None:
+        if not isinstance(target, YamlNode) or self.line is None:
             return None
-        at = target.start_mark
-        return f"*{target.anchor} (anchored at line {at.line + 1}, column {at.column + 1})"
+        _, line, column = _at(target.start_mark)
+        return f"*{target.anchor} (anchored at line {line}, column {column})"
 
     @property
     def style(self) -> str | None:
@@ -356,9 +334,8 @@ class Node:
     @property
     def tag(self) -> str | None:
         """The explicit tag of a scalar as written (short form, e.g. ``!!str``), or ``None``."""
-        if not self.is_scalar or getattr(self._value.ctag, "handle", None) is None:
-            return None
-        return _short_tag(self._value.tag)
+        explicit = self.is_scalar and getattr(self._value.ctag, "handle", None) is not None
+        return _short_tag(self._value.tag) if explicit else None
 
     @property
     def text(self) -> str | None:
@@ -392,28 +369,20 @@ class Node:
     def where(self, key: KeyPart | None = None) -> dict[str, Any]:
         """The location of this node (or of the key ``key`` of a mapping) as the keywords of
         :class:`ConfigError`: ``path``, ``line``, ``column``, ``key``."""
+        at, parts = _at(self._value.start_mark), self.parts
         if key is not None and key in self:
-            file, line, column = self.key_location(key)
-            return {"path": file, "line": line, "column": column, "key": self._key_path(key)}
+            at, parts = self.key_location(key), (*parts, key)
         return {
-            "path": self.file,
-            "line": self.line,
-            "column": self.column,
-            "key": self.path or None,
+            "path": at[0],
+            "line": at[1],
+            "column": at[2],
+            "key": format_key_path(parts) or None,
         }
-
-    def _key_path(self, key: KeyPart) -> str:
-        return format_key_path((*self.parts, key))
 
     def key_location(self, key: KeyPart) -> tuple[str, int | None, int | None]:
         """``(file, line, column)`` of the key ``key`` of this mapping."""
-        key_node, value = self._entries()[key]
-        mark = None if self._doc.origin(self.parts) else key_node.start_mark
-        if mark is None:
-            return self._child(key, value).file, None, None
-        return self._doc.source((*self.parts, key)), mark.line + 1, mark.column + 1
+        return _at(self._entries()[key][0].start_mark)
 
-    # -- access --------------------------------------------------------------------------
     @property
     def scalar(self) -> Any:
         """The value of a scalar node (``None``, bool, int, float or str)."""
@@ -426,19 +395,16 @@ class Node:
             raise self.error(f"expected a mapping, got {self.describe()}")
         return _pairs(self._value)
 
-    def _child(self, key: KeyPart, value: Any) -> Node:
-        return Node(self._doc, value, (*self.parts, key))
-
     def __getitem__(self, key: KeyPart) -> Node:
         if self.is_sequence and isinstance(key, int) and not isinstance(key, bool):
             n = len(self._value.value)
             if not -n <= key < n:
                 raise self.error(f"index {key} out of range for a list of {n} items")
-            return self._child(key % n, self._value.value[key])
+            return Node(self._value.value[key], (*self.parts, key % n))
         entries = self._entries()
         if key not in entries:
             raise self.error(f"missing key {key!r}{_suggest(key, list(entries))}")
-        return self._child(key, entries[key][1])
+        return Node(entries[key][1], (*self.parts, key))
 
     def get(self, key: KeyPart, default: Any = None) -> Any:
         """The child node at ``key`` of a mapping, or ``default`` when absent."""
@@ -454,20 +420,15 @@ class Node:
 
     def __iter__(self) -> Iterator[Any]:
         """Keys of a mapping, item nodes of a sequence."""
-        if self.is_mapping:
-            return iter(self.keys())
-        if not self.is_sequence:
+        if not (self.is_mapping or self.is_sequence):
             raise self.error(f"expected a list, got {self.describe()}")
-        return iter([self._child(i, v) for i, v in enumerate(self._value.value)])
+        return iter(self.keys() if self.is_mapping else [self[i] for i in range(len(self))])
 
     def keys(self) -> list[Any]:
         return list(self._entries())
 
-    def values(self) -> list[Node]:
-        return [node for _, node in self.items()]
-
     def items(self) -> list[tuple[Any, Node]]:
-        return [(k, self._child(k, v)) for k, (_, v) in self._entries().items()]
+        return [(k, Node(v, (*self.parts, k))) for k, (_, v) in self._entries().items()]
 
     def to_python(self) -> Any:
         """Plain data: ``dict`` / ``list`` / scalars; aliases become independent copies."""
@@ -476,19 +437,11 @@ class Node:
     def describe(self) -> str:
         """A short description of the value, for messages: ``a mapping``, ``-3``, ``'off'``."""
         if self.is_scalar:
-            return describe_value(self.scalar)
+            return describe_raw(self.scalar)
         return describe_raw(_pairs(self._value) if self.is_mapping else self._value.value)
 
     def __repr__(self) -> str:
         return f"Node({self.kind} at {self.location()}{' ' + self.path if self.path else ''})"
-
-
-def _python(node: Any) -> Any:
-    if isinstance(node, MappingNode):
-        return {k: _python(v) for k, (_, v) in _pairs(node).items()}
-    if isinstance(node, SequenceNode):
-        return [_python(v) for v in node.value]
-    return _construct(node)
 
 
 def _short_tag(tag: str) -> str:
@@ -496,20 +449,18 @@ def _short_tag(tag: str) -> str:
     return "!!" + tag[len(_CORE) :] if tag.startswith(_CORE) else tag
 
 
-# --------------------------------------------------------------------------------------------
 # Loading
-# --------------------------------------------------------------------------------------------
 
 
 class _Composer(Composer):
-    """ruamel's composer with dexik's guards: tags, duplicate keys, node count after alias
-    expansion, nesting depth, recursive aliases, YAML 1.2 only; errors carry the key path of the
+    """ruamel's composer with dexik's guards (tags, duplicate keys, node count after alias
+    expansion, nesting depth, recursive aliases, YAML 1.2 only); errors carry the key path of the
     value being read. An alias gets a node of its own, located where it is written, that shares
     the anchored node's children and holds the anchored node in its ``anchor`` slot."""
 
     def __init__(self, loader: Any = None) -> None:
         super().__init__(loader)
-        self.file, self.max_nodes, self.max_depth = loader.dexik_limits
+        self.max_nodes, self.max_depth = loader.dexik_limits
         self.frames: list[list[Any]] = []  # per open collection: [is a sequence, key or index]
         self.count = 0
         self.sizes: dict[int, tuple[int, int]] = {}  # id(node) -> (nodes, depth) after expansion
@@ -531,61 +482,53 @@ class _Composer(Composer):
         return text or None
 
     def fail(self, message: str, mark: Any, extra: tuple[KeyPart, ...] = ()) -> ConfigError:
-        key = self.path(extra)
-        return ConfigError(
-            message, path=self.file, line=mark.line + 1, column=mark.column + 1, key=key
-        )
+        file, line, column = _at(mark)
+        return ConfigError(message, path=file, line=line, column=column, key=self.path(extra))
 
     def compose_document(self) -> Any:
         event = self.parser.peek_event()
-        if tuple(getattr(event, "version", None) or (1, 2)) != (1, 2):
-            raise self.fail(
-                f"unsupported %YAML {'.'.join(map(str, event.version))} directive: "
-                "dexik reads YAML 1.2 only (remove the directive)",
-                event.start_mark,
-            )
+        if tuple(event.version or (1, 2)) != (1, 2):
+            version = ".".join(map(str, event.version))
+            message = f"unsupported %YAML {version} directive: dexik reads YAML 1.2 only"
+            raise self.fail(message + " (remove the directive)", event.start_mark)
         return super().compose_document()
 
     def compose_node(self, parent: Any, index: Any) -> Any:
-        if parent is not None:  # the key or index being read in the enclosing collection
-            if isinstance(index, YamlNode) and not isinstance(index, ScalarNode):
-                got = "a mapping" if isinstance(index, MappingNode) else "a list"
-                raise self.fail(
-                    f"mapping keys must be single values, got {got} as a key", index.start_mark
-                )
+        if isinstance(index, (MappingNode, SequenceNode)):
+            got = Node(index).describe()
+            raise self.fail(
+                f"mapping keys must be single values, got {got} as a key", index.start_mark
+            )
+        if parent is not None:  # the key or item being read in the enclosing collection
             self.frames[-1][1] = _construct(index) if isinstance(index, ScalarNode) else index
         event = self.parser.peek_event()
         if isinstance(event, AliasEvent):
             node = self._alias(self.parser.get_event().anchor, event.start_mark)
         else:
             node = self._compose(parent, index, event)
-        if isinstance(parent, SequenceNode):
-            self.frames[-1][1] = index + 1
-        elif parent is not None:
-            self.frames[-1][1] = None
+        if parent is not None:
+            self.frames[-1][1] = index + 1 if isinstance(parent, SequenceNode) else None
         return node
 
     def _compose(self, parent: Any, index: Any, event: Any) -> Any:
-        mark, tag = event.start_mark, event.tag
-        collection = isinstance(event, (SequenceStartEvent, MappingStartEvent))
-        self._check_tag(event, collection)
-        self._count(1, mark)
-        if collection:
-            if len(self.frames) >= self.max_depth:
-                msg = f"collections nested deeper than the limit of {self.max_depth} levels"
-                raise self.fail(msg, mark)
-            self.frames.append([isinstance(event, SequenceStartEvent), 0])
+        kind = {SequenceStartEvent: "sequence", MappingStartEvent: "mapping"}.get(type(event))
+        self._check_tag(event, kind or "scalar")
+        self._count(1, event.start_mark)
+        if kind and len(self.frames) >= self.max_depth:
+            message = f"collections nested deeper than the limit of {self.max_depth} levels"
+            raise self.fail(message, event.start_mark)
+        if kind:
+            self.frames.append([kind == "sequence", 0])
         node = super().compose_node(parent, index)
-        if collection:
-            self.frames.pop()
-        if isinstance(node, MappingNode):
-            self._check_mapping(node)
-        if isinstance(node, ScalarNode):
-            if tag == "!":  # the non-specific tag: a string (YAML 1.2, section 6.9.1)
+        if not kind:
+            if event.tag == "!":  # the non-specific tag: a string (YAML 1.2, section 6.9.1)
                 node.ctag = Tag(suffix=_STR)
             self.sizes[id(node)] = (1, 0)
             return node
-        children = node.value if isinstance(node, SequenceNode) else [v for _, v in node.value]
+        self.frames.pop()
+        if kind == "mapping":
+            self._check_mapping(node)
+        children = node.value if kind == "sequence" else [v for _, v in node.value]
         sizes = [self.sizes[id(c)] for c in children]
         total = 1 + sum(s[0] for s in sizes)
         self.sizes[id(node)] = (total, 1 + max((s[1] for s in sizes), default=0))
@@ -595,25 +538,21 @@ class _Composer(Composer):
         seen: dict[Any, Any] = {}
         for key, value in node.value:
             name, mark = _construct(key), key.start_mark
-            if key.tag == _MERGE:
-                items = value.value if isinstance(value, SequenceNode) else [value]
-                if not all(isinstance(v, MappingNode) for v in items):
-                    msg = "the merge key '<<' needs a mapping or a list of mappings"
-                    raise self.fail(msg, value.start_mark, (name,))
-            elif name in seen:
-                first = seen[name]
+            merged = value.value if isinstance(value, SequenceNode) else [value]
+            if key.tag == _MERGE and not all(isinstance(v, MappingNode) for v in merged):
+                message = "the merge key '<<' needs a mapping or a list of mappings"
+                raise self.fail(message, value.start_mark, (name,))
+            if name in seen and key.tag != _MERGE:
+                (_, line, column), (_, again, at) = _at(seen[name]), _at(mark)
                 raise self.fail(
-                    f"duplicate key {describe_value(name)}: first defined at line "
-                    f"{first.line + 1}, column {first.column + 1}, again at line {mark.line + 1}, "
-                    f"column {mark.column + 1}",
+                    f"duplicate key {describe_raw(name)}: first defined at line {line}, column "
+                    f"{column}, again at line {again}, column {at}",
                     mark,
                     (name,),
                 )
             seen[name] = mark
             if isinstance(value, ScalarNode) and value.value == "" and value.style is None:
-                # an empty value starts where the next token is, often lines below: locate it
-                # where the key ends (the ':')
-                value.start_mark = key.end_mark
+                value.start_mark = key.end_mark  # an empty value: at the ':', not lines below
 
     def _count(self, n: int, mark: Any, what: str = "") -> None:
         self.count += n
@@ -629,51 +568,34 @@ class _Composer(Composer):
         if target is None:
             raise self.fail(f"undefined alias *{name} (no anchor &{name} before it)", mark)
         if target.end_mark is None:  # a collection still being read
-            raise self.fail(
-                f"recursive alias *{name}: it refers to a collection that contains it", mark
-            )
+            message = f"recursive alias *{name}: it refers to a collection that contains it"
+            raise self.fail(message, mark)
         size, depth = self.sizes[id(target)]
         self._count(size, mark, f" (alias *{name} expands to {size} nodes)")
         if len(self.frames) + depth > self.max_depth:
-            raise self.fail(
-                f"alias *{name} nests collections deeper than the limit of {self.max_depth}", mark
-            )
+            message = f"alias *{name} nests collections deeper than the limit of {self.max_depth}"
+            raise self.fail(message, mark)
         use = copy.copy(target)
         use.start_mark, use.anchor = mark, target
         self.sizes[id(use)] = (size, depth)
         return use
 
-    def _check_tag(self, event: Any, collection: bool) -> None:
-        tag = event.tag
-        if tag in (None, "!"):
+    def _check_tag(self, event: Any, kind: str) -> None:
+        tag, short = event.tag, _short_tag(event.tag or "")
+        if tag in (None, "!", {"sequence": _SEQ, "mapping": _MAP}.get(kind)):
             return
-        kind = "scalar"
-        if collection:
-            kind = "sequence" if isinstance(event, SequenceStartEvent) else "mapping"
-            if tag == (_SEQ if kind == "sequence" else _MAP):
-                return
-        elif tag in (_STR, _INT, _FLOAT, _BOOL, _NULL):
-            text, short = event.value, _short_tag(tag)
-            if (
-                tag == _STR
-                or _RE_CORE[tag].match(text)
-                or (tag == _FLOAT and _RE_CORE[_INT].match(text))
-            ):
+        if kind == "scalar" and tag in (_STR, _INT, _FLOAT, _BOOL, _NULL):
+            text = event.value
+            if tag == _STR or _RE_CORE[tag].match(text):  # the float pattern takes "3" too
                 return
             what = {_BOOL: "true or false", _NULL: "null or ~"}.get(tag)
+            message = f"{text!r} is not a YAML 1.2 {short[2:]} (expected {what})"
             raise self.fail(
-                f"{text!r} is not a YAML 1.2 {short[2:]} (expected {what})"
-                if what
-                else f"{text!r} is not a valid {short} value",
-                event.start_mark,
+                message if what else f"{text!r} is not a valid {short} value", event.start_mark
             )
-        short = _short_tag(tag)
+        why = f"not a YAML 1.2 core tag for a {kind}" if tag.startswith(_CORE) else "unknown tag"
         if short.startswith("!!python"):
             why = "python tags are never constructed (safe loading)"
-        else:
-            why = (
-                f"not a YAML 1.2 core tag for a {kind}" if tag.startswith(_CORE) else "unknown tag"
-            )
         raise self.fail(
             f"tag {short} is not allowed: {why}; allowed tags: "
             "!!str, !!int, !!float, !!bool, !!null, !!map, !!seq",
@@ -681,56 +603,39 @@ class _Composer(Composer):
         )
 
 
-def _line_column(text: str, position: int) -> tuple[int, int]:
-    before = text[:position]
-    return before.count("\n") + 1, position - (before.rfind("\n") + 1) + 1
-
-
 def _read_source(
     source: str | bytes | os.PathLike[str], filename: str | None, max_bytes: int
 ) -> tuple[str, str]:
-    """Return ``(text, display name)``, enforcing the size limit before parsing."""
-    path: str | None = None
+    """Return ``(text, display name)``; a file is read no further than the size limit."""
+    path = None
     if isinstance(source, os.PathLike) or (
         isinstance(source, str)
         and "\n" not in source
         and (source.endswith((".yaml", ".yml")) or os.path.isfile(source))
     ):
-        path = os.fspath(source)
+        path = str(os.fspath(source))
     name = filename or path or "<string>"
-    what = "file" if path else "text"
     if path is not None:
         try:
-            size = os.path.getsize(path)
-            if size > max_bytes:
-                raise ConfigError(
-                    f"file is {size} bytes, larger than the limit of {max_bytes} bytes", path=name
-                )
             with open(path, "rb") as handle:
                 data = handle.read(max_bytes + 1)
         except OSError as exc:
             raise ConfigError(f"cannot read the file: {exc.strerror or exc}", path=name) from exc
-    elif isinstance(source, str):
-        data = source.encode("utf-8", errors="surrogatepass")
-    elif isinstance(source, (bytes, bytearray)):
-        data = bytes(source)
+    elif isinstance(source, (str, bytes, bytearray)):
+        data = source.encode("utf-8", "surrogatepass") if isinstance(source, str) else bytes(source)
     else:
-        raise ConfigError(
-            f"expected a path, YAML text or bytes, got {type(source).__name__}", path=name
-        )
+        message = f"expected a path, YAML text or bytes, got {type(source).__name__}"
+        raise ConfigError(message, path=name)
     if len(data) > max_bytes:
-        raise ConfigError(f"{what} is larger than the limit of {max_bytes} bytes", path=name)
+        size = f"file is {os.path.getsize(path)} bytes," if path else "text is"
+        message = f"{size} larger than the limit of {max_bytes} bytes"
+        raise ConfigError(message, path=name)
     try:
         return data.decode("utf-8-sig"), name
     except UnicodeDecodeError as exc:
-        good = data[: exc.start].decode("utf-8-sig", errors="replace")
-        line, column = _line_column(good, len(good))
-        raise ConfigError(
-            f"the file is not valid UTF-8 (byte 0x{data[exc.start]:02x})",
-            path=name,
-            line=line,
-            column=column,
-        ) from exc
+        good = data[: exc.start].decode("utf-8-sig", errors="replace").split("\n")
+        message = f"the file is not valid UTF-8 (byte 0x{data[exc.start]:02x})"
+        raise ConfigError(message, path=name, line=len(good), column=len(good[-1]) + 1) from exc
 
 
 _SYNTAX_HINTS = {
@@ -741,50 +646,42 @@ _SYNTAX_HINTS = {
 
 
 def _syntax_error(exc: YAMLError, text: str, name: str, key: str | None) -> ConfigError:
-    """A located :class:`ConfigError` for one of ruamel's scanner, parser or composer errors."""
+    """A located :class:`ConfigError` for one of ruamel's reader, parser or composer errors."""
     if isinstance(exc, ReaderError):
-        line, column = _line_column(text, int(exc.position))
-        char = exc.character
-        shown = f"#x{char:04x}" if isinstance(char, int) else repr(char)
-        reason = f"unacceptable character {shown}: {exc.reason}"
-        return ConfigError(f"YAML syntax error: {reason}", path=name, line=line, column=column)
+        before = text[: int(exc.position)].split("\n")
+        char = f"#x{exc.character:04x}" if isinstance(exc.character, int) else repr(exc.character)
+        message = f"YAML syntax error: unacceptable character {char}: {exc.reason}"
+        return ConfigError(message, path=name, line=len(before), column=len(before[-1]) + 1)
     if not (isinstance(exc, MarkedYAMLError) and exc.problem_mark is not None):
         first = str(exc).strip().splitlines()
         return ConfigError(f"YAML syntax error: {first[0] if first else exc!r}", path=name)
     mark, reason = exc.problem_mark, str(exc.problem or "syntax error")
-    if reason == "but found another document":  # ruamel's composer, one document only
-        reason = (
-            "expected a single YAML document, found a second one "
-            "(remove the '---' separator or split the file)"
-        )
-        return ConfigError(reason, path=name, line=mark.line + 1, column=mark.column + 1)
+    _, line, column = _at(mark)
+    if reason == "but found another document":  # ruamel's composer reads one document
+        message = "expected a single YAML document, found a second one "
+        message += "(remove the '---' separator or split the file)"
+        return ConfigError(message, path=name, line=line, column=column)
     reason += "".join(hint for cue, hint in _SYNTAX_HINTS.items() if cue in reason)
     if exc.context:
-        context, at = str(exc.context), exc.context_mark
-        if at is not None:
-            context += f" started at line {at.line + 1}, column {at.column + 1}"
-        reason += f" ({context})"
-    return ConfigError(
-        "YAML syntax error: " + reason.replace("\n", " "),
-        path=name,
-        line=mark.line + 1,
-        column=mark.column + 1,
-        key=key,
-    )
+        at = exc.context_mark
+        where = f" started at line {at.line + 1}, column {at.column + 1}" if at else ""
+        reason += f" ({exc.context}{where})"
+    message = "YAML syntax error: " + reason.replace("\n", " ")
+    return ConfigError(message, path=name, line=line, column=column, key=key)
 
 
 def _parse(text: str, name: str, max_nodes: int, max_depth: int) -> Node:
     yaml = YAML(typ="rt", pure=True)
     yaml.Resolver, yaml.Composer = _CoreResolver, _Composer
     yaml.Scanner, yaml.Parser = Scanner, Parser  # the comment-gathering ones are 1.5x slower
-    yaml.dexik_limits = (name, max_nodes, max_depth)  # type: ignore[attr-defined]
+    yaml.dexik_limits = (max_nodes, max_depth)  # type: ignore[attr-defined]
+    stream = io.StringIO(text)
+    stream.name = name  # the file every start mark names
     try:
-        root = yaml.compose(text)
+        root = yaml.compose(stream)
     except YAMLError as exc:
         raise _syntax_error(exc, text, name, yaml.composer.path(syntax=True)) from None
-    if root is None:  # an empty document: null, at its start
-        root = ScalarNode(_NULL, "", StreamMark(name, 0, 0, 0), None)
-    return Node(_Doc(name), root)
+    return Node(ScalarNode(_NULL, "", StreamMark(name, 0, 0, 0)) if root is None else root)
 
 
 def load_yaml(
@@ -800,26 +697,21 @@ def load_yaml(
     ``path_or_text`` is a path (``os.PathLike``, or a one-line ``str`` that ends in ``.yaml`` /
     ``.yml`` or names an existing file), YAML text (any other ``str``) or UTF-8 ``bytes``.
     ``filename`` replaces the name shown in messages (default: the path, or ``<string>``).
-
-    Raises :class:`~dexik.exceptions.ConfigError` (with file, line and column) on syntax
-    errors, disallowed tags, duplicate keys, undefined or recursive aliases, more than one
-    document, and when a limit is exceeded. An empty document gives a null node.
+    Every error is a :class:`~dexik.exceptions.ConfigError` with file, line and column; an empty
+    document gives a null node.
     """
     text, name = _read_source(path_or_text, filename, max_bytes)
     return _parse(text, name, max_nodes, max_depth)
 
 
-# --------------------------------------------------------------------------------------------
 # Includes
-# --------------------------------------------------------------------------------------------
 
 
 def _include_path(node: Node) -> Path:
     value = node[INCLUDE]
     if not (value.is_scalar and isinstance(value.scalar, str) and value.scalar.strip()):
         raise value.error(f"expected a file name (relative to this file), got {value.describe()}")
-    path = Path(value.scalar).expanduser()
-    source = Path(node.file)
+    path, source = Path(value.scalar).expanduser(), Path(node.file)
     return path if path.is_absolute() or not source.is_file() else source.parent / path
 
 
@@ -828,10 +720,9 @@ def resolve_includes(node: Node, *, _chain: tuple[Path, ...] = ()) -> Node:
     at the place of the ``include`` key (FILE is relative to the including file, may include
     another file in turn, and is loaded with the same limits).
 
-    Every value keeps the file, line and column it is written at, so an error in an included
-    value names the included file. A key given both here and in FILE, an include cycle, a missing
-    file and a FILE that is not a mapping are :class:`~dexik.exceptions.ConfigError` s located at
-    the ``include`` key.
+    Every value keeps the file, line and column it is written at. A key given both here and in
+    FILE, an include cycle, a missing file and a FILE that is not a mapping are
+    :class:`~dexik.exceptions.ConfigError` s located at the ``include`` key.
     """
     if not (node.is_mapping and INCLUDE in node) or node.parts:
         return node
@@ -847,17 +738,11 @@ def resolve_includes(node: Node, *, _chain: tuple[Path, ...] = ()) -> Node:
             raise
         raise node.error(f"cannot include {str(path)!r}: {exc.reason}", key=INCLUDE) from exc
     if not included.is_mapping:
-        raise node.error(
-            f"the included file {str(path)!r} must be a mapping of top-level keys, "
-            f"got {included.describe()}",
-            key=INCLUDE,
-        )
-    pairs, sources = [], dict(node._doc.includes)
+        message = f"the included file {str(path)!r} must be a mapping of top-level keys"
+        raise node.error(f"{message}, got {included.describe()}", key=INCLUDE)
+    pairs = []
     for key, pair in node._entries().items():
-        if key != INCLUDE:
-            pairs.append(pair)
-            continue
-        for inner, inner_pair in included._entries().items():
+        for inner, inner_pair in included._entries().items() if key == INCLUDE else ():
             if inner in node:
                 file, line, column = included.key_location(inner)
                 raise node.error(
@@ -866,10 +751,11 @@ def resolve_includes(node: Node, *, _chain: tuple[Path, ...] = ()) -> Node:
                     key=inner,
                 )
             pairs.append(inner_pair)
-            sources[inner] = included._doc.source((inner,))
+        if key != INCLUDE:
+            pairs.append(pair)
     merged = copy.copy(node._value)
     merged.value = pairs
-    return Node(dataclasses.replace(node._doc, includes=sources), merged)
+    return Node(merged)
 
 
 def inline_includes(path: str | os.PathLike[str]) -> str:
@@ -881,81 +767,61 @@ def inline_includes(path: str | os.PathLike[str]) -> str:
     if not (node.is_mapping and INCLUDE in node):
         return text
     resolve_includes(node)  # refuses cycles, missing files and keys given twice, located
-    first, last = node.key_location(INCLUDE)[1], node[INCLUDE].line
+    first, last = node.key_location(INCLUDE)[1] or 1, node[INCLUDE].line or 1
     inner = inline_includes(_include_path(node)).split("\n")
     while inner and (inner[0].startswith("#") or not inner[0].strip()):
         inner.pop(0)
     while inner and not inner[-1].strip():
         inner.pop()
     lines = text.split("\n")
-    return "\n".join([*lines[: (first or 1) - 1], *inner, *lines[last or first or 1 :]])
+    return "\n".join([*lines[: first - 1], *inner, *lines[last:]])
 
 
-# --------------------------------------------------------------------------------------------
 # Overrides
-# --------------------------------------------------------------------------------------------
 
 
 def _set_path(
-    node: Node, parts: tuple[KeyPart, ...], new: Any, *, origin: str, allow_new: bool
+    node: Node, parts: tuple[KeyPart, ...], new: Any, origin: str, allow_new: bool
 ) -> Any:
     """The graph node of ``node`` with ``parts`` (relative to it) replaced by ``new``."""
     if not parts:
         return new
-    part, rest = parts[0], parts[1:]
-    here = node.path or "the top level"
-    defined = f" (at {node.location()})" if node.line is not None else ""
-    out = copy.copy(node._value)
+    part, rest, out = parts[0], parts[1:], copy.copy(node._value)
+    here = (node.path or "the top level") + (f" (at {node.location()})" if node.line else "")
     if node.is_mapping:
         pairs = node._entries()
         if part in pairs:
-            value = _set_path(node[part], rest, new, origin=origin, allow_new=allow_new)
-            pairs[part] = (pairs[part][0], value)
+            pairs[part] = (pairs[part][0], _set_path(node[part], rest, new, origin, allow_new))
         elif allow_new and all(isinstance(p, str) for p in parts):
-            for name in reversed(rest):
-                new = MappingNode(_MAP, [(ScalarNode(_STR, name, None, None), new)], None, None)
-            pairs[part] = (ScalarNode(_STR, part, None, None), new)
+            for name in (*reversed(rest), part):
+                key = ScalarNode(_STR, name, _NoLine(origin))
+                new = MappingNode(_MAP, [(key, new)], _NoLine(origin))
+            pairs[part] = new.value[0]
         else:
             what = f"index [{part}]" if isinstance(part, int) else f"key {part!r}"
-            raise ConfigError(
-                f"unknown {what} in {here}{defined}{_suggest(part, list(pairs))}", path=origin
-            )
+            raise ConfigError(f"unknown {what} in {here}{_suggest(part, list(pairs))}", path=origin)
         out.value = list(pairs.values())
         return out
-    if node.is_sequence:
-        n = len(node)
-        if not isinstance(part, int) or isinstance(part, bool):
-            raise ConfigError(
-                f"{here}{defined} is a list of {n} items: use an index such as "
-                f"{format_key_path((*node.parts, 0))}, not the key {part!r}",
-                path=origin,
-            )
-        if not -n <= part < n:
-            valid = f"valid indices: 0..{n - 1}" if n else "the list is empty"
-            raise ConfigError(
-                f"index [{part}] out of range in {here}{defined}: {n} items ({valid})", path=origin
-            )
-        out.value = list(out.value)
-        out.value[part] = _set_path(node[part], rest, new, origin=origin, allow_new=allow_new)
-        return out
-    raise ConfigError(
-        f"cannot go into {here}{defined}: it is a single value ({node.describe()}), "
-        "not a mapping or a list",
-        path=origin,
-    )
-
-
-def _index_path(node: Node, parts: tuple[KeyPart, ...]) -> tuple[KeyPart, ...]:
-    """``parts`` with negative indices made positive (as far as they exist)."""
-    out: list[KeyPart] = []
-    for part in parts:
-        if node.is_sequence and isinstance(part, int) and -len(node) <= part < len(node):
-            part = part % len(node)
-        out.append(part)
-        if not ((node.is_mapping and part in node) or node.is_sequence):
-            break  # a key created here (allow_new): the origin of all below it
-        node = node[part]
-    return tuple(out)
+    if not node.is_sequence:
+        raise ConfigError(
+            f"cannot go into {here}: it is a single value ({node.describe()}), "
+            "not a mapping or a list",
+            path=origin,
+        )
+    n = len(node)
+    if not isinstance(part, int) or isinstance(part, bool):
+        raise ConfigError(
+            f"{here} is a list of {n} items: use an index such as "
+            f"{format_key_path((*node.parts, 0))}, not the key {part!r}",
+            path=origin,
+        )
+    if not -n <= part < n:
+        valid = f"valid indices: 0..{n - 1}" if n else "the list is empty"
+        message = f"index [{part}] out of range in {here}: {n} items ({valid})"
+        raise ConfigError(message, path=origin)
+    out.value = list(out.value)
+    out.value[part] = _set_path(node[part], rest, new, origin, allow_new)
+    return out
 
 
 def apply_overrides(node_or_data: Any, overrides: Iterable[str], *, allow_new: bool = False) -> Any:
@@ -972,17 +838,14 @@ def apply_overrides(node_or_data: Any, overrides: Iterable[str], *, allow_new: b
     A :class:`Node` in gives a new :class:`Node` out (the input is unchanged); plain data in
     gives plain data out. Overridden values report ``--set KEY=VALUE`` as their file.
     """
-    if isinstance(overrides, str):
-        overrides = [overrides]
     as_node = isinstance(node_or_data, Node)
     root = node_or_data if as_node else Node.from_data(node_or_data)
-    for item in overrides:
+    for item in [overrides] if isinstance(overrides, str) else overrides:
         origin = f"--set {item}"
         key_text, sep, value_text = item.partition("=")
         if not sep:
-            raise ConfigError(
-                "expected KEY=VALUE (e.g. simulation.dt=0.01), found no '='", path=origin
-            )
+            message = "expected KEY=VALUE (e.g. simulation.dt=0.01), found no '='"
+            raise ConfigError(message, path=origin)
         parts = parse_key_path(key_text, origin=origin)
         try:
             value = _parse(value_text, origin, MAX_NODES, MAX_DEPTH)
@@ -995,18 +858,13 @@ def apply_overrides(node_or_data: Any, overrides: Iterable[str], *, allow_new: b
                 "collection ([a, b] or {k: v}); quote it to pass a string",
                 path=origin,
             )
-        new = _set_path(root, parts, value._value, origin=origin, allow_new=allow_new)
-        full = (*root.parts, *_index_path(root, parts))
-        origins = {p: o for p, o in root._doc.origins.items() if p[: len(full)] != full}
-        doc = dataclasses.replace(root._doc, origins={**origins, full: origin})
-        root = Node(doc, new, root.parts)
+        new = _stamp(value._value, _NoLine(origin))
+        root = Node(_set_path(root, parts, new, origin, allow_new), root.parts)
         logger.debug("override %s applied", item)
     return root if as_node else root.to_python()
 
 
-# --------------------------------------------------------------------------------------------
 # Dumping
-# --------------------------------------------------------------------------------------------
 
 
 class _DumpResolver(_CoreResolver):
@@ -1078,6 +936,8 @@ def dump_yaml(data: Any, *, sort_keys: bool = False) -> str:
     stream = io.StringIO()
     yaml.dump(plain, stream)
     out = stream.getvalue()
-    if not isinstance(plain, (dict, list)) and out.endswith("\n...\n"):
-        out = out[: -len("...\n")]
-    return out
+    return (
+        out[: -len("...\n")]
+        if not isinstance(plain, (dict, list)) and out.endswith("\n...\n")
+        else out
+    )
