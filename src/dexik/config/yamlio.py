@@ -32,6 +32,7 @@ from typing import Any
 
 from ruamel.yaml import YAML
 from ruamel.yaml.composer import Composer
+from ruamel.yaml.constructor import SafeConstructor
 from ruamel.yaml.error import MarkedYAMLError, StreamMark, YAMLError
 from ruamel.yaml.events import AliasEvent, MappingStartEvent, SequenceStartEvent
 from ruamel.yaml.nodes import MappingNode, ScalarNode, SequenceNode
@@ -89,6 +90,7 @@ class _CoreResolver(BaseResolver):
 
 for _tag, _regex in _RE_CORE.items():
     _CoreResolver.add_implicit_resolver_base(_tag, _regex, None)
+_MERGER = SafeConstructor()
 
 
 def _construct(node: ScalarNode) -> Any:
@@ -110,7 +112,7 @@ def resolve_plain_scalar(text: str) -> Any:
     return _construct(ScalarNode(_CoreResolver().resolve(ScalarNode, text, (True, False)), text))
 
 
-def _plain(data: Any, file: str, sort_keys: bool = False, _stack: tuple[int, ...] = ()) -> Any:
+def _plain(data: Any, file: str, _stack: tuple[int, ...] = ()) -> Any:
     """Plain data (dict, list, None, bool, int, float, str) of mappings, sequences, dataclasses
     and numpy values; shared values become independent copies, recursive data is refused."""
     if dataclasses.is_dataclass(data) and not isinstance(data, type):
@@ -122,11 +124,8 @@ def _plain(data: Any, file: str, sort_keys: bool = False, _stack: tuple[int, ...
             raise ConfigError("recursive data cannot be used as a configuration", path=file)
         _stack = (*_stack, id(data))
         if not isinstance(data, Mapping):
-            return [_plain(v, file, sort_keys, _stack) for v in data]
-        items = [(_plain(k, file), v) for k, v in data.items()]
-        if sort_keys:
-            items.sort(key=lambda kv: (type(kv[0]).__name__, str(kv[0])))
-        return {k: _plain(v, file, sort_keys, _stack) for k, v in items}
+            return [_plain(v, file, _stack) for v in data]
+        return {_plain(k, file): _plain(v, file, _stack) for k, v in data.items()}
     kind = next((t for t in (bool, int, float, str) if isinstance(data, t)), None)
     if data is not None and kind is None:
         raise ConfigError(
@@ -158,6 +157,7 @@ _PATH_TOKEN = re.compile(
     r"""(?P<dot>\.)?(?P<key>[^.\[\]=\s"']+)|\[\s*(?:(?P<index>-?[0-9]+)"""
     r"""|"(?P<dq>(?:[^"\\]|\\.)*)"|'(?P<sq>[^']*)')\s*\]"""
 )
+_PATH_VALUE: dict[str, Any] = {"index": int, "dq": lambda text: re.sub(r"\\(.)", r"\1", text)}
 
 
 def parse_key_path(text: str, *, origin: str | None = None) -> tuple[KeyPart, ...]:
@@ -176,16 +176,8 @@ def parse_key_path(text: str, *, origin: str | None = None) -> tuple[KeyPart, ..
                 "by '.', indices as [N], odd keys as [\"...\"])",
                 path=origin,
             )
-        key, index, dq = match["key"], match["index"], match["dq"]
-        parts.append(
-            key
-            if key is not None
-            else int(index)
-            if index is not None
-            else re.sub(r"\\(.)", r"\1", dq)
-            if dq is not None
-            else match["sq"]
-        )
+        kind = str(match.lastgroup)  # key, index, dq (double-quoted) or sq (single-quoted)
+        parts.append(_PATH_VALUE.get(kind, str)(match[kind]))
         pos = match.end()
     return tuple(parts)
 
@@ -245,26 +237,15 @@ def _stamp(node: Any, mark: _NoLine) -> Any:
 
 def _at(mark: Any) -> tuple[str, int | None, int | None]:
     """``(file, line, column)`` of a start mark, 1-based."""
-    return (
-        (mark.name, None, None)
-        if mark.line is None
-        else (mark.name, mark.line + 1, mark.column + 1)
-    )
+    if mark.line is None:
+        return mark.name, None, None
+    return mark.name, mark.line + 1, mark.column + 1
 
 
 def _pairs(node: MappingNode) -> dict[Any, tuple[ScalarNode, Any]]:
-    """A mapping node's ``(key node, value node)`` by key, merge keys ``<<`` applied (the
-    mapping's own keys win over merged ones, earlier merged mappings over later ones)."""
-    merged: dict[Any, tuple[ScalarNode, Any]] = {}
-    own: dict[Any, tuple[ScalarNode, Any]] = {}
-    for key, value in node.value:
-        if key.tag != _MERGE:
-            own[_construct(key)] = (key, value)
-            continue
-        for source in value.value if isinstance(value, SequenceNode) else [value]:
-            for name, pair in _pairs(source).items():
-                merged.setdefault(name, pair)
-    return {**merged, **own}
+    """A mapping node's ``(key node, value node)`` by key (merge keys are flattened while the
+    document is composed: the mapping's own keys come last and win)."""
+    return {_construct(key): (key, value) for key, value in node.value}
 
 
 def _python(node: Any) -> Any:
@@ -279,7 +260,7 @@ def _python(node: Any) -> Any:
 class Node:
     """A read-only view of one value of a loaded document, with its location.
 
-    ``kind`` (``"mapping"``, ``"sequence"``, ``"scalar"``), ``file`` (the file name, or
+    ``is_mapping``, ``is_sequence``, ``is_scalar``, ``file`` (the file name, or
     ``--set KEY=VALUE`` for an overridden value), ``line`` and ``column`` (1-based; ``None``
     without source text), ``parts`` (the key path as a tuple) and ``path`` (as text,
     ``tasks[2].gain.scale``). A mapping node supports ``node["key"]``, ``in``, ``len``,
@@ -296,10 +277,6 @@ class Node:
         if isinstance(data, Node):
             return data
         return cls(_stamp(_Representer().represent_data(_plain(data, filename)), _NoLine(filename)))
-
-    @property
-    def kind(self) -> str:
-        return {MappingNode: "mapping", SequenceNode: "sequence"}.get(type(self._value), "scalar")
 
     @property
     def file(self) -> str:
@@ -441,7 +418,7 @@ class Node:
         return describe_raw(_pairs(self._value) if self.is_mapping else self._value.value)
 
     def __repr__(self) -> str:
-        return f"Node({self.kind} at {self.location()}{' ' + self.path if self.path else ''})"
+        return f"Node({type(self._value).__name__} at {self.location()} {self.path})"
 
 
 def _short_tag(tag: str) -> str:
@@ -526,12 +503,13 @@ class _Composer(Composer):
             self.sizes[id(node)] = (1, 0)
             return node
         self.frames.pop()
-        if kind == "mapping":
-            self._check_mapping(node)
         children = node.value if kind == "sequence" else [v for _, v in node.value]
         sizes = [self.sizes[id(c)] for c in children]
         total = 1 + sum(s[0] for s in sizes)
         self.sizes[id(node)] = (total, 1 + max((s[1] for s in sizes), default=0))
+        if kind == "mapping":
+            self._check_mapping(node)
+            _MERGER.flatten_mapping(node)  # ruamel's merge: '<<' pairs replaced by theirs
         return node
 
     def _check_mapping(self, node: MappingNode) -> None:
@@ -928,9 +906,10 @@ def dump_yaml(data: Any, *, sort_keys: bool = False) -> str:
     are quoted, floats keep a decimal point (``1.0e-06``), NaN and infinities are written
     ``.nan`` and ``.inf``. The output reads back with :func:`load_yaml` to equal data.
     """
-    plain = _plain(data.to_python() if isinstance(data, Node) else data, "<dump>", sort_keys)
+    plain = _plain(data.to_python() if isinstance(data, Node) else data, "<dump>")
     yaml = YAML(typ="safe", pure=True)
     yaml.Representer, yaml.Resolver = _Representer, _DumpResolver
+    yaml.representer.sort_base_mapping_type_on_output = sort_keys  # type: ignore[attr-defined]
     yaml.default_flow_style, yaml.allow_unicode, yaml.width = False, True, 4096
     yaml.indent(mapping=2, sequence=4, offset=2)
     stream = io.StringIO()
