@@ -909,7 +909,7 @@ def dump_yaml(data: Any, *, sort_keys: bool = False) -> str:
     plain = _plain(data.to_python() if isinstance(data, Node) else data, "<dump>")
     yaml = YAML(typ="safe", pure=True)
     yaml.Representer, yaml.Resolver = _Representer, _DumpResolver
-    yaml.representer.sort_base_mapping_type_on_output = sort_keys  # type: ignore[attr-defined]
+    yaml.representer.sort_base_mapping_type_on_output = sort_keys
     yaml.default_flow_style, yaml.allow_unicode, yaml.width = False, True, 4096
     yaml.indent(mapping=2, sequence=4, offset=2)
     stream = io.StringIO()
