@@ -136,9 +136,6 @@ def _plain(data: Any, file: str, _stack: tuple[int, ...] = ()) -> Any:
     return data if kind is None else kind(data)  # IntEnum, str subclasses, ... as plain types
 
 
-# Key paths and messages
-
-
 def format_key_path(parts: Iterable[KeyPart]) -> str:
     """Format key parts as ``tasks[2].gain.scale`` (odd keys as ``["a.b"]``)."""
     out = ""
@@ -212,9 +209,6 @@ def _suggest(key: Any, valid: Sequence[Any], *, limit: int = 20) -> str:
     close = did_you_mean(str(key), names)
     shown = ", ".join(names[:limit]) + (", ..." if len(names) > limit else "")
     return (f"; {close}" if close else "") + f" (valid keys: {shown})"
-
-
-# Node: a located view of ruamel's representation graph
 
 
 @dataclass(frozen=True)
@@ -346,15 +340,10 @@ class Node:
     def where(self, key: KeyPart | None = None) -> dict[str, Any]:
         """The location of this node (or of the key ``key`` of a mapping) as the keywords of
         :class:`ConfigError`: ``path``, ``line``, ``column``, ``key``."""
-        at, parts = _at(self._value.start_mark), self.parts
+        (file, line, column), parts = _at(self._value.start_mark), self.parts
         if key is not None and key in self:
-            at, parts = self.key_location(key), (*parts, key)
-        return {
-            "path": at[0],
-            "line": at[1],
-            "column": at[2],
-            "key": format_key_path(parts) or None,
-        }
+            (file, line, column), parts = self.key_location(key), (*parts, key)
+        return {"path": file, "line": line, "column": column, "key": format_key_path(parts) or None}
 
     def key_location(self, key: KeyPart) -> tuple[str, int | None, int | None]:
         """``(file, line, column)`` of the key ``key`` of this mapping."""
@@ -413,9 +402,8 @@ class Node:
 
     def describe(self) -> str:
         """A short description of the value, for messages: ``a mapping``, ``-3``, ``'off'``."""
-        if self.is_scalar:
-            return describe_raw(self.scalar)
-        return describe_raw(_pairs(self._value) if self.is_mapping else self._value.value)
+        value = self._value.value if self.is_sequence else self.to_python()
+        return describe_raw(value)
 
     def __repr__(self) -> str:
         return f"Node({type(self._value).__name__} at {self.location()} {self.path})"
@@ -424,9 +412,6 @@ class Node:
 def _short_tag(tag: str) -> str:
     """``tag:yaml.org,2002:python/object`` -> ``!!python/object``."""
     return "!!" + tag[len(_CORE) :] if tag.startswith(_CORE) else tag
-
-
-# Loading
 
 
 class _Composer(Composer):
@@ -682,9 +667,6 @@ def load_yaml(
     return _parse(text, name, max_nodes, max_depth)
 
 
-# Includes
-
-
 def _include_path(node: Node) -> Path:
     value = node[INCLUDE]
     if not (value.is_scalar and isinstance(value.scalar, str) and value.scalar.strip()):
@@ -753,9 +735,6 @@ def inline_includes(path: str | os.PathLike[str]) -> str:
         inner.pop()
     lines = text.split("\n")
     return "\n".join([*lines[: first - 1], *inner, *lines[last:]])
-
-
-# Overrides
 
 
 def _set_path(
@@ -840,9 +819,6 @@ def apply_overrides(node_or_data: Any, overrides: Iterable[str], *, allow_new: b
         root = Node(_set_path(root, parts, new, origin, allow_new), root.parts)
         logger.debug("override %s applied", item)
     return root if as_node else root.to_python()
-
-
-# Dumping
 
 
 class _DumpResolver(_CoreResolver):
