@@ -254,12 +254,10 @@ def _python(node: Any) -> Any:
 class Node:
     """A read-only view of one value of a loaded document, with its location.
 
-    ``is_mapping``, ``is_sequence``, ``is_scalar``, ``file`` (the file name, or
-    ``--set KEY=VALUE`` for an overridden value), ``line`` and ``column`` (1-based; ``None``
-    without source text), ``parts`` (the key path as a tuple) and ``path`` (as text,
-    ``tasks[2].gain.scale``). A mapping node supports ``node["key"]``, ``in``, ``len``,
-    ``keys()``, ``items()``, ``get()``; a sequence node ``node[i]``, ``len`` and iteration over
-    its items; a scalar node has ``.scalar``. ``to_python()`` returns plain data.
+    ``file`` (or ``--set KEY=VALUE`` for an overridden value), ``line`` and ``column`` (1-based,
+    ``None`` without source text), ``parts`` (the key path) and ``path`` (``tasks[2].gain``).
+    Mappings support ``node["key"]``, ``in``, ``len``, ``keys()``, ``items()``, ``get()``;
+    sequences ``node[i]``, ``len`` and iteration; scalars ``.scalar``.
     """
 
     _value: Any  # a ruamel.yaml ScalarNode, SequenceNode or MappingNode
@@ -784,16 +782,12 @@ def _set_path(
 def apply_overrides(node_or_data: Any, overrides: Iterable[str], *, allow_new: bool = False) -> Any:
     """Apply command-line ``--set KEY=VALUE`` overrides and return the updated configuration.
 
-    ``KEY`` is a key path (``simulation.dt``, ``tasks[1].gain.scale``, ``a["odd.key"]``),
-    relative to the given node; ``VALUE`` is parsed as one YAML 1.2 scalar or flow collection
-    (``0.01``, ``osqp``, ``[1, 2, 3]``, ``{scale: 5}``, ``null``). A whole subtree is replaced,
-    never merged. Unknown keys and out-of-range indices are errors naming the valid keys and the
-    closest ones. With ``allow_new=True`` missing keys (not indices) are created instead, with
-    mappings for the missing intermediate keys; leave the rejection of misspelt keys to schema
-    validation then.
-
-    A :class:`Node` in gives a new :class:`Node` out (the input is unchanged); plain data in
-    gives plain data out. Overridden values report ``--set KEY=VALUE`` as their file.
+    ``KEY`` is a key path (``tasks[1].gain.scale``, ``a["odd.key"]``) relative to the given node;
+    ``VALUE`` is one YAML 1.2 scalar or flow collection (``0.01``, ``[1, 2]``, ``{scale: 5}``) and
+    replaces the whole subtree. Unknown keys and out-of-range indices are errors naming the valid
+    keys and the closest ones, unless ``allow_new=True`` creates missing keys (not indices). A
+    :class:`Node` in gives a new :class:`Node` out whose overridden values report ``--set
+    KEY=VALUE`` as their file (the input is unchanged); plain data in gives plain data out.
     """
     as_node = isinstance(node_or_data, Node)
     root = node_or_data if as_node else Node.from_data(node_or_data)
@@ -876,11 +870,10 @@ _Representer.add_representer(list, _Representer.represent_plain_list)
 def dump_yaml(data: Any, *, sort_keys: bool = False) -> str:
     """Write plain data (or a :class:`Node`, dataclasses, numpy arrays) as YAML 1.2 text.
 
-    Keys keep their insertion order (or are sorted with ``sort_keys=True``), mappings are
-    written in block style, lists of numbers in flow style (``[0.1, 0.2]``). Strings that a
-    YAML 1.1 or 1.2 reader could take for something else (``'off'``, ``'1e-6'``, ``'null'``)
-    are quoted, floats keep a decimal point (``1.0e-06``), NaN and infinities are written
-    ``.nan`` and ``.inf``. The output reads back with :func:`load_yaml` to equal data.
+    Keys in insertion order (or sorted), mappings in block style, lists of numbers in flow style
+    (``[0.1, 0.2]``); strings a YAML 1.1 or 1.2 reader could take for something else are quoted
+    (``'off'``, ``'1e-6'``), floats keep a decimal point (``1.0e-06``, ``.nan``, ``.inf``). The
+    output reads back with :func:`load_yaml` to equal data.
     """
     plain = _plain(data.to_python() if isinstance(data, Node) else data, "<dump>")
     yaml = YAML(typ="safe", pure=True)
