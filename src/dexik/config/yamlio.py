@@ -884,8 +884,5 @@ def dump_yaml(data: Any, *, sort_keys: bool = False) -> str:
     stream = io.StringIO()
     yaml.dump(plain, stream)
     out = stream.getvalue()
-    return (
-        out[: -len("...\n")]
-        if not isinstance(plain, (dict, list)) and out.endswith("\n...\n")
-        else out
-    )
+    document_end = not isinstance(plain, (dict, list)) and out.endswith("\n...\n")
+    return out[: -len("...\n")] if document_end else out
