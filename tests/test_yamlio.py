@@ -83,6 +83,7 @@ MALFORMED = [
     ("a: !!binary aGVsbG8=\n", "cfg.yaml:1:4: a: ", "not a YAML 1.2 core tag"),
     ("a: !!set {x}\n", "cfg.yaml:1:4: a: ", "tag !!set is not allowed"),
     ("a: !!int 1.5\n", "cfg.yaml:1:4: a: ", "'1.5' is not a valid !!int value"),
+    ("a: !!float 0x1F\n", "cfg.yaml:1:4: a: ", "'0x1F' is not a valid !!float value"),
     ("a: !!bool yes\n", "cfg.yaml:1:4: a: ", "'yes' is not a YAML 1.2 bool"),
     ("a: *nowhere\n", "cfg.yaml:1:4: a: ", "undefined alias *nowhere"),
     ("a: &x [1, *x]\n", "cfg.yaml:1:11: a[1]: ", "recursive alias *x"),
