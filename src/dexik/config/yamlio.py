@@ -128,10 +128,9 @@ def _plain(data: Any, file: str, _stack: tuple[int, ...] = ()) -> Any:
         return {_plain(k, file): _plain(v, file, _stack) for k, v in data.items()}
     kind = next((t for t in (bool, int, float, str) if isinstance(data, t)), None)
     if data is not None and kind is None:
+        message = f"cannot use a value of type {type(data).__name__} in a configuration"
         raise ConfigError(
-            f"cannot use a value of type {type(data).__name__} in a configuration "
-            "(expected null, bool, int, float, str, list or mapping)",
-            path=file,
+            message + " (expected null, bool, int, float, str, list or mapping)", path=file
         )
     return data if kind is None else kind(data)  # IntEnum, str subclasses, ... as plain types
 
@@ -162,9 +161,7 @@ def parse_key_path(text: str, *, origin: str | None = None) -> tuple[KeyPart, ..
     parts: list[KeyPart] = []
     text, pos = text.strip(), 0
     if not text:
-        raise ConfigError(
-            "empty key path (expected e.g. simulation.dt or tasks[1].gain)", path=origin
-        )
+        raise ConfigError("empty key path (expected e.g. simulation.dt)", path=origin)
     while pos < len(text):
         match = _PATH_TOKEN.match(text, pos)
         if match is None or (match["key"] is not None and bool(match["dot"]) != (pos > 0)):
