@@ -545,3 +545,56 @@ def test_the_dexik_schema_is_a_valid_json_schema() -> None:
     json.dumps(document, allow_nan=False)  # plain JSON: no .inf default
     jsonschema = pytest.importorskip("jsonschema")
     jsonschema.Draft202012Validator.check_schema(document)
+
+
+ROOT = Path(__file__).resolve().parents[1]
+SHIPPED = sorted((ROOT / "configs").glob("*.yaml"))
+PARTS = sorted((ROOT / "configs" / "parts").glob("*.yaml"))
+
+
+@pytest.mark.parametrize("path", SHIPPED + PARTS, ids=lambda p: p.name)
+def test_every_shipped_config_and_part_validates_against_the_dexik_schema(path: Path) -> None:
+    """As an editor sees the file: ``include`` not read in. A part (configs/parts/, a file that
+    others include) holds some of the top-level keys, so the keys a whole file requires do not
+    apply to it; every key it holds is checked."""
+    jsonschema = pytest.importorskip("jsonschema")
+    document = json_schema()
+    if path in PARTS:
+        document = {k: v for k, v in document.items() if k != "anyOf"}
+    jsonschema.Draft202012Validator(document).validate(load_yaml(path).to_python())
+
+
+def test_the_dexik_schema_declares_include_and_relaxes_required_keys_for_it() -> None:
+    jsonschema = pytest.importorskip("jsonschema")
+    document = json_schema()
+    assert document["properties"]["include"]["type"] == "string"
+    valid = jsonschema.Draft202012Validator(document).is_valid
+    whole = load_yaml(ROOT / "configs" / "sphere_hqp.yaml").to_python()
+    assert valid(whole)
+    assert not valid({k: v for k, v in whole.items() if k != "system"})  # no include: required
+    assert valid({"include": "parts/x.yaml", "name": "n"})
+    assert not valid({"include": 3, "name": "n"})
+    assert not valid({"include": "parts/x.yaml", "simulation": {"dt": 0}})  # keys still checked
+    assert not valid({**whole, "inclde": "parts/x.yaml"})
+
+
+BAD = ROOT / "tests" / "bad_configs"
+
+
+@pytest.mark.parametrize(
+    "name",
+    [
+        "dt_zero",
+        "unknown_task_type",
+        "yaml11_off_for_bool",
+        "negative_gain_scale",
+        "wrong_length_axis",
+        "misspelt_top_level_key",
+        "unknown_integrator",
+        "missing_required_key",
+    ],
+)
+def test_the_dexik_schema_rejects_bad_configs(name: str) -> None:
+    jsonschema = pytest.importorskip("jsonschema")
+    data = load_yaml(BAD / f"{name}.yaml").to_python()
+    assert not jsonschema.Draft202012Validator(json_schema()).is_valid(data)

@@ -950,7 +950,20 @@ class Outputs(Section):
     )
 
 
+def _required_without_include(schema: dict[str, Any]) -> None:
+    """A file with ``include`` gets keys from the file it includes: the required keys apply to a
+    file without one (JSON Schema ``anyOf``)."""
+    schema["anyOf"] = [{"required": ["include"]}, {"required": schema.pop("required")}]
+
+
 class Config(Section):
+    model_config = ConfigDict(json_schema_extra=_required_without_include)
+    include: NAME = Field(
+        None,
+        exclude=True,
+        description="a file (relative to this one) whose top-level keys are read in at this place "
+        "(it may include another in turn); a key given in both files is an error",
+    )
     name: NAME = F(
         description="the experiment's name: the run folder runs/<name> and the figures' titles"
     )
