@@ -19,34 +19,26 @@ from typing import Any, TypeVar
 import numpy as np
 
 from dexik.config import spec
-from dexik.config.schema import load_config
-from dexik.config.yamlio import Node, apply_overrides, load_yaml, resolve_includes
+from dexik.config.schema import load_config, read_config
+from dexik.config.yamlio import Node
 from dexik.diagnostics import grasp_warnings
 from dexik.exceptions import ConfigError, DexikError, SolverOptionError
 from dexik.experiment import Experiment
+from dexik.kinematics import surface as surf
 from dexik.kinematics.chain import Frame, Hand, Joint, planar_chain, rpy_transform
 from dexik.kinematics.contact import Contact
 from dexik.kinematics.grasp import GraspModel
-from dexik.kinematics.surface import (
-    Cylinder,
-    PlanarCircle,
-    PlanarLine,
-    Plane,
-    Sphere,
-    Surface,
-    bar_face,
-)
+from dexik.kinematics.surface import Surface
 from dexik.simulate import Controller, Signal
 from dexik.solvers.factory import make_resolver, resolver_for_name
 from dexik.solvers.fallback import CLIK_FALLBACKS, FallbackSolver
 from dexik.solvers.hqp import HqpSolver
 from dexik.solvers.nullspace import ClikSolver
 from dexik.solvers.qp_backends import resolve_backend
-from dexik.spatial import axis_angle_matrix, rot_x, rot_y, rot_z, rotation_log
+from dexik.spatial import axis_angle_matrix, rot_z
 from dexik.tasks.model_limits import LEVEL_NAME as MODEL_LIMITS_LEVEL
 from dexik.tasks.model_limits import LimitMonitor, is_bound_task, model_limit_tasks
-from dexik.tasks.registry import BuildContext
-from dexik.tasks.registry import build_task as registry_build_task
+from dexik.tasks.registry import BuildContext, build_task
 from dexik.tasks.task import FunctionTask, Task
 from dexik.trajectory import Arc, InterpolatedOrientation, Line, Pause, Segment, Trajectory
 
@@ -90,8 +82,7 @@ def _rotation(spec: Any) -> np.ndarray:
     if isinstance(spec, (int, float)):
         return rot_z(float(spec))
     if "rpy" in spec:
-        r, p, y = spec["rpy"]
-        return rot_z(y) @ rot_y(p) @ rot_x(r)
+        return rpy_transform((0.0, 0.0, 0.0), spec["rpy"])[:3, :3]
     return axis_angle_matrix(np.asarray(spec["axis"], dtype=float), float(spec["angle"]))
 
 
@@ -100,15 +91,6 @@ def _transform(origin: dict[str, Any]) -> np.ndarray:
 
 
 # -- hand -----------------------------------------------------------------------------------------
-def _urdf_path(text: str, node: Node) -> Path:
-    """The ``urdf`` path, relative to the configuration file it is written in (else the cwd)."""
-    path = Path(text).expanduser()
-    if path.is_absolute():
-        return path
-    source = Path(node.file)
-    return (source.parent / path) if source.is_file() else path
-
-
 def build_urdf_hand(data: dict[str, Any], node: Node) -> Hand:
     """``system.hand: {urdf: FILE | package://PKG/PATH, fingertips: [LINK | {name, link, offset}],
     root, mimic, package_path}`` (relative paths against the configuration file's directory).
@@ -118,38 +100,53 @@ def build_urdf_hand(data: dict[str, Any], node: Node) -> Hand:
     """
     from dexik.kinematics.urdf import load_urdf
 
-    fingertips: dict[str, dict[str, Any]] = {}
-    for entry, entry_node in zip(data["fingertips"], node["fingertips"], strict=True):
-        spec = {"link": entry, "offset": None} if isinstance(entry, str) else entry
-        name = str(spec.get("name") or spec["link"])
-        if name in fingertips:
-            raise entry_node.error(f"fingertip name {name!r} is used twice; give a unique 'name'")
-        fingertips[name] = {"link": spec["link"], "offset": spec["offset"]}
+    tips: dict[str, dict[str, Any]] = {}
+    for tip, tip_node in zip(data["fingertips"], node["fingertips"], strict=True):
+        tip = {"link": tip, "offset": None} if isinstance(tip, str) else tip
+        name = str(tip.get("name") or tip["link"])
+        if name in tips:
+            raise tip_node.error(f"fingertip name {name!r} is used twice; give a unique 'name'")
+        tips[name] = {"link": tip["link"], "offset": tip["offset"]}
     source = Path(node.file)
-    base_dir = source.parent if source.is_file() else None
-    path: str | Path = data["urdf"]
-    if not data["urdf"].startswith(("package://", "file://")):
-        path = _urdf_path(data["urdf"], node["urdf"])
-
-    def load() -> Hand:
+    try:
         return load_urdf(
-            path,
-            fingertips=fingertips,
+            data["urdf"],
+            fingertips=tips,
             root=data["root"],
             mimic=data["mimic"],
             name=data["name"],
             package_path=data["package_path"] or (),
-            base_dir=base_dir,
+            base_dir=source.parent if source.is_file() else None,
             allow_pinned=data.get("mimic_pinned") == "allow",
         )
-
-    try:
-        return load()
     except DexikError as exc:
         key = "fingertips" if "fingertip" in str(exc) else "urdf"
         if key == "urdf" and data["root"] is not None and "root link" in str(exc):
             key = "root"
         raise node.error(str(exc), key=key) from exc
+
+
+def _chain(chain: dict[str, Any]) -> tuple[list[Joint], list[Frame]]:
+    if chain["type"] == "planar":
+        free = (-math.inf, math.inf)
+        return planar_chain(
+            chain["joints"],
+            chain["lengths"],
+            base=chain["base"],
+            base_angle=chain["base_angle"],
+            parent=chain["parent"],
+            tip=chain["tip"],
+            kinds=chain["types"],
+            limits=[tuple(chain["limits"].get(name, free)) for name in chain["joints"]],
+        )
+    joints: list[Joint] = []
+    parent = chain["parent"]
+    for j in chain["joints"]:
+        lo, hi = j["limits"] if j["limits"] is not None else (-math.inf, math.inf)
+        axis = np.asarray(j["axis"])
+        joints.append(Joint(j["name"], j["type"], parent, _transform(j["origin"]), axis, lo, hi))
+        parent = j["name"]
+    return joints, [Frame(chain["tip"]["name"], parent, _transform(chain["tip"]["offset"]))]
 
 
 def build_hand(data: dict[str, Any], node: Node) -> Hand:
@@ -158,48 +155,7 @@ def build_hand(data: dict[str, Any], node: Node) -> Hand:
     joints: list[Joint] = []
     frames: list[Frame] = []
     for chain, chain_node in zip(data["chains"], node["chains"], strict=True):
-
-        def one(chain: dict[str, Any] = chain) -> tuple[list[Joint], list[Frame]]:
-            if chain["type"] == "planar":
-                limits = [
-                    tuple(chain["limits"].get(name, (-math.inf, math.inf)))
-                    for name in chain["joints"]
-                ]
-                unknown = [n for n in chain["limits"] if n not in chain["joints"]]
-                if unknown:
-                    raise ConfigError(
-                        f"limits name {unknown[0]!r}, not a joint of this chain; joints: {chain['joints']}",
-                        key="limits",
-                    )
-                return planar_chain(
-                    chain["joints"],
-                    chain["lengths"],
-                    base=chain["base"],
-                    base_angle=chain["base_angle"],
-                    parent=chain["parent"],
-                    tip=chain["tip"],
-                    kinds=chain["types"],
-                    limits=limits,
-                )
-            js: list[Joint] = []
-            parent = chain["parent"]
-            for j in chain["joints"]:
-                lo, hi = j["limits"] if j["limits"] is not None else (-math.inf, math.inf)
-                js.append(
-                    Joint(
-                        j["name"],
-                        j["type"],
-                        parent,
-                        _transform(j["origin"]),
-                        np.asarray(j["axis"]),
-                        lower=lo,
-                        upper=hi,
-                    )
-                )
-                parent = j["name"]
-            return js, [Frame(chain["tip"]["name"], parent, _transform(chain["tip"]["offset"]))]
-
-        js, fs = _located(chain_node, one)
+        js, fs = _located(chain_node, partial(_chain, chain))
         joints += js
         frames += fs
     return _located(node, lambda: Hand(joints, frames, name=data["name"]))
@@ -209,19 +165,30 @@ def build_hand(data: dict[str, Any], node: Node) -> Hand:
 def build_surface(name: str, s: dict[str, Any]) -> Surface:
     kind = s["type"]
     if kind == "bar_face":
-        return bar_face(s["half_thickness"], s["side"], half_length=s["half_length"])
-    if kind == "line":
-        return PlanarLine(
-            s["point"], s["direction"], normal=s["normal"], bounds=tuple(s["bounds"]), name=name
+        return surf.bar_face(s["half_thickness"], s["side"], half_length=s["half_length"])
+    if kind in ("line", "circle"):
+        bounds = tuple(s["bounds"])
+        if kind == "circle":
+            return surf.PlanarCircle(s["radius"], s["center"], bounds=bounds, name=name)
+        return surf.PlanarLine(
+            s["point"], s["direction"], normal=s["normal"], bounds=bounds, name=name
         )
-    if kind == "circle":
-        return PlanarCircle(s["radius"], s["center"], bounds=tuple(s["bounds"]), name=name)
-    bounds = (s["bounds"]["lower"], s["bounds"]["upper"])
+    patch = (s["bounds"]["lower"], s["bounds"]["upper"])
     if kind == "plane":
-        return Plane(s["origin"], s["u_axis"], s["v_axis"], bounds=bounds, name=name)
+        return surf.Plane(s["origin"], s["u_axis"], s["v_axis"], bounds=patch, name=name)
     if kind == "sphere":
-        return Sphere(s["radius"], s["center"], bounds=bounds, name=name)
-    return Cylinder(s["radius"], s["center"], s["axis"], bounds=bounds, name=name)
+        return surf.Sphere(s["radius"], s["center"], bounds=patch, name=name)
+    return surf.Cylinder(s["radius"], s["center"], s["axis"], bounds=patch, name=name)
+
+
+def _contact(c: dict[str, Any], surface: Surface, kin: Any, R_o: np.ndarray) -> Contact:
+    """A contact; ``theta: auto``: the angles that close it at the initial state."""
+    theta = None if c["theta"] == "auto" else c["theta"]
+    contact = Contact(c["name"], c["finger"], surface, c["type"], xi=c["xi"], theta=theta)
+    if theta is not None:
+        return contact
+    frame = kin.frame_transforms[c["finger"]]
+    return contact.with_initial(theta=contact.theta_for_pose(frame, R_o, contact.xi0))
 
 
 def build_grasp(data: dict[str, Any], node: Node) -> tuple[GraspModel, np.ndarray]:
@@ -232,13 +199,11 @@ def build_grasp(data: dict[str, Any], node: Node) -> tuple[GraspModel, np.ndarra
         name: _located(obj_node["surfaces"], partial(build_surface, name, s), key=name)
         for name, s in obj["surfaces"].items()
     }
-    planar_obj = len(obj["pose"]["position"]) == 2
+    planar = len(obj["pose"]["position"]) == 2
     R_o = _rotation(obj["pose"]["orientation"])
-    q_node = node["initial"]["q"]
-    q_data = data["initial"]["q"]
-    closure_mode = data["initial"]["closure"]
+    q_data, mode = data["initial"]["q"], data["initial"]["closure"]
     missing = [n for n in hand.joint_names if n not in q_data]
-    if missing and closure_mode == "check":
+    if missing and mode == "check":
         raise node["initial"].error(
             f"no initial value for joints {missing}; with closure: check every joint of the hand "
             "needs one (closure: auto or solve starts them at the middle of their limits)",
@@ -246,12 +211,10 @@ def build_grasp(data: dict[str, Any], node: Node) -> tuple[GraspModel, np.ndarra
         )
     extra = [n for n in q_data if n not in hand.joint_names]
     if extra:
-        raise q_node.error(
+        raise node["initial"]["q"].error(
             f"unknown joint {extra[0]!r}; joints of the hand: {hand.joint_names}", key=extra[0]
         )
-    q0 = np.array(
-        [q_data[j.name] if j.name in q_data else _mid_limits(j.lower, j.upper) for j in hand.joints]
-    )
+    q0 = np.array([q_data.get(j.name, _mid_limits(j.lower, j.upper)) for j in hand.joints])
     kin = hand.forward(q0)
     contacts: list[Contact] = []
     for c, c_node in zip(data["contacts"], node["contacts"], strict=True):
@@ -261,57 +224,33 @@ def build_grasp(data: dict[str, Any], node: Node) -> tuple[GraspModel, np.ndarra
                 key="surface",
             )
         if c["finger"] not in hand.frame_by_name:
+            frames = list(hand.frame_by_name)
             raise c_node.error(
-                f"unknown fingertip frame {c['finger']!r}; frames of the hand: {list(hand.frame_by_name)}",
+                f"unknown fingertip frame {c['finger']!r}; frames of the hand: {frames}",
                 key="finger",
             )
         surface = surfaces[c["surface"]]
-        if surface.planar != planar_obj:
+        if surface.planar != planar:
+            kinds = ["spatial", "planar"]
             raise c_node.error(
-                f"surface {c['surface']!r} is {'planar' if surface.planar else 'spatial'} but the object "
-                f"pose is {'planar' if planar_obj else 'spatial'}",
+                f"surface {c['surface']!r} is {kinds[surface.planar]} but the object pose is "
+                f"{kinds[planar]}",
                 key="surface",
             )
-
-        def make(c: dict[str, Any] = c, surface: Surface = surface) -> Contact:
-            theta = None if c["theta"] == "auto" else c["theta"]
-            contact = Contact(c["name"], c["finger"], surface, c["type"], xi=c["xi"], theta=theta)
-            if theta is None:
-                R3 = np.eye(3)
-                R3[: R_o.shape[0], : R_o.shape[1]] = R_o
-                contact = contact.with_initial(
-                    theta=contact.theta_for_pose(
-                        kin.frame_transforms[c["finger"]],
-                        R3 if not planar_obj else R_o,
-                        contact.xi0,
-                    )
-                )
-            return contact
-
-        contacts.append(_located(c_node, make))
+        contacts.append(_located(c_node, partial(_contact, c, surface, kin, R_o)))
     model = _located(node, lambda: GraspModel(hand, contacts, name=hand.name), key="contacts")
     x0 = model.initial_state(q0)
     # closure: the object pose through every finger must be the declared one
-    p_decl = np.asarray(obj["pose"]["position"], dtype=float)
-    if closure_mode == "solve" or (
-        closure_mode == "auto" and _closure_gap(model, x0, p_decl, R_o) > data["closure_tolerance"]
-    ):
-        return model, _solve_closure(model, x0, p_decl, R_o, closure_mode, node)
-    st = model.evaluate(x0)
-    for i, (cs, c_node) in enumerate(zip(st.contacts, node["contacts"], strict=True)):
-        gap_p = float(np.linalg.norm(cs.o_o - p_decl))
-        if planar_obj:
-            phi = obj["pose"]["orientation"]
-            phi = float(phi) if isinstance(phi, (int, float)) else 0.0
-            gap_r = abs(math.remainder(cs.object_angle - phi, 2 * math.pi))
-        else:
-            gap_r = float(np.linalg.norm(rotation_log(cs.R_o @ R_o.T)))
-        tol = data["closure_tolerance"]
+    p = np.asarray(obj["pose"]["position"], dtype=float)
+    gaps, tol = _closure_gaps(model, x0, p, R_o), data["closure_tolerance"]
+    if mode == "solve" or (mode == "auto" and gaps.max() > tol):
+        return model, _solve_closure(model, x0, p, R_o, mode, node, float(gaps.max()))
+    for c, (gap_p, gap_r), c_node in zip(model.contacts, gaps, node["contacts"], strict=True):
         if gap_p > tol or gap_r > tol:
             raise c_node.error(
-                f"contact {model.contacts[i].name!r} does not close at the initial state: the object seen "
-                f"through finger {model.contacts[i].frame!r} is {gap_p:.3g} m and {gap_r:.3g} rad away "
-                f"from system.object.pose (allowed {tol:g}); fix q, xi or theta (theta: auto closes the "
+                f"contact {c.name!r} does not close at the initial state: the object seen through "
+                f"finger {c.frame!r} is {gap_p:.3g} m and {gap_r:.3g} rad away from "
+                f"system.object.pose (allowed {tol:g}); fix q, xi or theta (theta: auto closes the "
                 "orientation)"
             )
     return model, x0
@@ -324,23 +263,28 @@ def _mid_limits(lower: float, upper: float) -> float:
     return min(max(0.0, lower), upper)
 
 
-def _closure_gap(model: GraspModel, x: np.ndarray, p: np.ndarray, R: np.ndarray) -> float:
-    """The largest distance (m or rad) of the object seen through a finger from the declared pose."""
+def _closure_gaps(model: GraspModel, x: np.ndarray, p: np.ndarray, R: np.ndarray) -> np.ndarray:
+    """``(contacts, 2)``: how far (m, rad) the object seen through each finger is from the
+    declared pose ``(p, R)``."""
     from dexik.kinematics.closure import pose_errors
 
     k = 2 if model.planar else 3
-    E, _ = pose_errors(model, x, p, R[:k, :k])
-    E = E.reshape(model.n_contacts, model.m)
-    return float(max(np.max(np.linalg.norm(E[:, :k], axis=1)), np.max(np.abs(E[:, k:]))))
+    E = pose_errors(model, x, p, R[:k, :k])[0].reshape(model.n_contacts, model.m)
+    return np.stack([np.linalg.norm(E[:, :k], axis=1), np.linalg.norm(E[:, k:], axis=1)], 1)
 
 
 def _solve_closure(
-    model: GraspModel, x0: np.ndarray, p: np.ndarray, R: np.ndarray, mode: str, node: Node
+    model: GraspModel,
+    x0: np.ndarray,
+    p: np.ndarray,
+    R: np.ndarray,
+    mode: str,
+    node: Node,
+    gap: float,
 ) -> np.ndarray:
     """``closure: solve`` (or ``auto`` on a state that does not close): the closed state from the
     initial values as a guess (:meth:`GraspModel.close`), said in the log; an unreachable contact
     is a ConfigError at that contact."""
-    gap = _closure_gap(model, x0, p, R)
     try:
         result = model.close(x0, p, R)
     except DexikError as exc:
@@ -349,14 +293,15 @@ def _solve_closure(
             if message.startswith(f"contact {c.name!r}"):
                 raise c_node.error(f"{message} (system.initial.closure: {mode})") from exc
         raise node.error(message, key="contacts") from exc
-    text = (
-        f"grasp {model.name!r}: the initial state was {gap:.3g} away from closing; solved from it "
-        f"as a guess (system.initial.closure: {mode}): {result.describe()}"
+    log.log(
+        logging.WARNING if mode == "auto" else logging.INFO,
+        "grasp %r: the initial state was %.3g away from closing; solved from it as a guess "
+        "(system.initial.closure: %s): %s",
+        model.name,
+        gap,
+        mode,
+        result.describe(),
     )
-    if mode == "auto":
-        log.warning("%s", text)
-    else:
-        log.info("%s", text)
     return result.x
 
 
@@ -400,48 +345,34 @@ def build_trajectory(data: dict[str, Any], node: Node, object_pose: dict[str, An
     position = np.asarray(start["position"], dtype=float)
     planar = position.size == 2
     orientation: Any = float(start["orientation"]) if planar else _rotation(start["orientation"])
+    start_pose: Any = np.array([*position, orientation]) if planar else (position, orientation)
     segments: list[Segment] = []
     for seg, seg_node in zip(data["segments"], node["segments"], strict=True):
         segment, position, orientation = _located(
             seg_node, partial(_segment, seg, position, orientation, planar)
         )
         segments.append(segment)
-    start_pose: Any = (
-        np.array([*np.asarray(start["position"], dtype=float), float(start["orientation"])])
-        if planar
-        else (np.asarray(start["position"], dtype=float), _rotation(start["orientation"]))
-    )
     return _located(node, lambda: Trajectory(segments, start=start_pose), key="segments")
 
 
-# -- tasks ----------------------------------------------------------------------------------------
-def build_task(t: dict[str, Any], trajectory: Trajectory) -> Task:
-    """The task of validated parameters: the build of its registered type
-    (:mod:`dexik.tasks.registry`)."""
-    return registry_build_task(t, BuildContext(trajectory=trajectory))
-
-
+# -- solver ---------------------------------------------------------------------------------------
 def _build_primary(
     r: dict[str, Any], model: GraspModel, node: Node
 ) -> tuple[ClikSolver | HqpSolver, str, str]:
     if r["method"] == "clik":
-        weights = None
-        if r["weights"]:
-            unknown = [k for k in r["weights"] if k not in model.variable_names]
-            if unknown:
-                raise node["weights"].error(
-                    f"unknown variable {unknown[0]!r}; variables: {model.variable_names}",
-                    key=unknown[0],
-                )
-            weights = np.array([r["weights"].get(v, 1.0) for v in model.variable_names])
-        options = ("inverse", "priority", "damping", "damping_mode", "epsilon", "lambda_max")
+        names, w = model.variable_names, r["weights"]
+        unknown = [k for k in w if k not in names]
+        if unknown:
+            raise node["weights"].error(
+                f"unknown variable {unknown[0]!r}; variables: {names}", key=unknown[0]
+            )
+        weights = np.array([w.get(v, 1.0) for v in names]) if w else None
+        options = (
+            "inverse priority damping damping_mode epsilon lambda_max decentralized activation"
+        )
         clik: ClikSolver = _located(  # type: ignore[assignment]
             node,
-            lambda: make_resolver(
-                "clik",
-                weights=weights,
-                **{k: r[k] for k in (*options, "decentralized", "activation")},
-            ),
+            lambda: make_resolver("clik", weights=weights, **{k: r[k] for k in options.split()}),
         )
         return clik, "clik", f"{r['inverse']}/{r['priority']}"
     solver: HqpSolver = _located(  # type: ignore[assignment]
@@ -459,7 +390,7 @@ def _compiled_engine(r: dict[str, Any], solver: ClikSolver | HqpSolver, node: No
     covers the options (:mod:`dexik.solvers.compiled`), else ``solver`` itself."""
     from dexik.solvers import compiled
 
-    engine = r.get("engine", "python")
+    engine = r["engine"]
     if engine == "python" or (engine == "auto" and isinstance(solver, ClikSolver)):
         # auto keeps the CLIK on ClikSolver's fast path: with the model and the task rows in
         # Python, the compiled CLIK step measured 1.17x slower (benchmarks/bench_compiled.py);
@@ -497,7 +428,7 @@ def build_solver(r: dict[str, Any], model: GraspModel, node: Node) -> tuple[Any,
     """The configured resolution, wrapped in a :class:`FallbackSolver` when ``fallback`` is set."""
     solver, method, backend = _build_primary(r, model, node)
     solver = _compiled_engine(r, solver, node)
-    if r.get("engine", "python") != "python":
+    if r["engine"] != "python":
         # the planar model evaluation on the compiled core too (equal to Python's to 1e-12)
         from dexik.kinematics.planar_compiled import use_compiled_model
 
@@ -521,10 +452,7 @@ def load_experiment(
     source: str | Path, *, overrides: Iterable[str] = (), figures: bool | None = None
 ) -> Experiment:
     """Load, validate and build a configuration file (``overrides``: ``KEY=VALUE`` strings)."""
-    node = resolve_includes(load_yaml(source) if not isinstance(source, Node) else source)
-    overrides = list(overrides)
-    if overrides:
-        node = apply_overrides(node, overrides, allow_new=True)
+    node = read_config(source, overrides)
     data = load_config(node, spec.CONFIG)
     return build_experiment(data, node, source=str(source), figures=figures)
 
@@ -548,7 +476,8 @@ def build_experiment(
     for lv, lv_node in zip(data["levels"], node["levels"], strict=True):
         tasks = []
         for t, t_node in zip(lv["tasks"], lv_node["tasks"], strict=True):
-            task = _located(t_node, partial(build_task, t, trajectory))
+            context = BuildContext(trajectory=trajectory)
+            task = _located(t_node, partial(build_task, t, context))
             if task.name in seen:
                 raise t_node.error(
                     f"task name {task.name!r} is used twice (also at {seen[task.name].location()}); "
@@ -579,11 +508,7 @@ def build_experiment(
     controller = _located(
         node,
         lambda: Controller(
-            model,
-            levels,
-            solver,
-            level_names=names,
-            engine=data["resolution"].get("engine", "python"),
+            model, levels, solver, level_names=names, engine=data["resolution"]["engine"]
         ),
         key="levels",
     )

@@ -590,6 +590,20 @@ def _from_pydantic(root: Node, error: Any) -> ValidationError:
     return _located(node, Invalid(str(error["msg"])))  # pragma: no cover - every leaf is ours
 
 
+def read_config(
+    source: str | bytes | os.PathLike[str] | Node,
+    overrides: Iterable[str] = (),
+    *,
+    filename: str | None = None,
+) -> Node:
+    """The document of ``source`` with its ``include`` read in and ``overrides`` applied (they may
+    add keys the file leaves out: the model then refuses misspelt ones, naming ``--set``)."""
+    node = source if isinstance(source, Node) else load_yaml(source, filename=filename)
+    overrides = list(overrides)
+    node = resolve_includes(node)
+    return apply_overrides(node, overrides, allow_new=True) if overrides else node
+
+
 def load_config(
     source: str | bytes | os.PathLike[str] | Node,
     model: type[pydantic.BaseModel],
@@ -598,17 +612,8 @@ def load_config(
     filename: str | None = None,
 ) -> dict[str, Any]:
     """Load a YAML file (or text, or a :class:`Node`), apply ``--set`` overrides and validate it
-    with ``model``: plain data with every default filled in.
-
-    Overrides may add keys that the file leaves out (``allow_new=True``): the model then
-    rejects misspelt ones, naming ``--set KEY=VALUE`` as their origin.
-    """
-    node = resolve_includes(
-        source if isinstance(source, Node) else load_yaml(source, filename=filename)
-    )
-    overrides = list(overrides)
-    if overrides:
-        node = apply_overrides(node, overrides, allow_new=True)
+    with ``model``: plain data with every default filled in (see :func:`read_config`)."""
+    node = read_config(source, overrides, filename=filename)
     try:
         validated = model.model_validate(node.to_python())
     except pydantic.ValidationError as exc:

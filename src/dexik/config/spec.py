@@ -308,6 +308,13 @@ class PlanarChain(Section):
                 f"{len(self.joints)} joints but {len(self.lengths)} lengths; they must match",
                 at="lengths",
             )
+        for name in self.limits:
+            if name not in self.joints:
+                joints = quote_list(self.joints)
+                raise Invalid(
+                    f"limits name {name!r}, not a joint of this chain ({joints})",
+                    at=("limits", name),
+                )
         return self
 
 
