@@ -366,33 +366,22 @@ def _annotation(of: Any) -> Any:
 
 
 class Container(Leaf):
-    """A value that pydantic validates from its parts (``type``); the leaf checks its shape
-    (``check``, before the items) and words what it expects. ``of``: a leaf, a model or a union
-    of models."""
+    """A value that pydantic validates from its parts (``native``, whose errors keep their
+    place); ``prepare`` checks its shape before the parts. ``of``: a leaf, a model or a union of
+    models."""
 
-    def __call__(self, value: Any) -> Any:
-        return self.check(value)
-
-    def check(self, value: Any) -> Any:
-        return value
-
-    def content(self) -> Any:
-        raise NotImplementedError
+    def _validate(self, value: Any, handler: Any) -> Any:
+        return None if value is None and self.nullable else handler(self.prepare(value))
 
     @property
     def type(self) -> Any:
-        value = Annotated[self.content(), pydantic.BeforeValidator(self)]  # type: ignore[valid-type]
-        if not self.nullable:
-            return Annotated[value, self]
-        members = (Annotated[value, Tag("=value")], Annotated[None, Tag("=null")])
-        pick = Discriminator(lambda v: "=null" if v is None else "=value")
-        return Annotated[Union[members], pick, self]  # noqa: UP007 - a runtime union
+        return Annotated[self.native(), WrapValidator(self._validate), self]
 
     def __get_pydantic_json_schema__(self, core_schema: Any, handler: Any) -> dict[str, Any]:
         out: dict[str, Any] = handler(core_schema)
         if "oneOf" in out:  # the alternatives may overlap (arithmetic text, 'auto')
             out["anyOf"] = out.pop("oneOf")
-        return out
+        return {"anyOf": [out, {"type": "null"}]} if self.nullable else out
 
 
 class Seq(Container):
@@ -418,27 +407,19 @@ class Seq(Container):
 
     def expected(self) -> str:
         lo, hi = self.min_len, self.max_len
-        count = (
-            f"{lo} "
-            if hi is not None and hi == lo
-            else f"{lo} to {hi} "
-            if hi is not None and lo > 0
-            else f"at most {hi} "
-            if hi is not None
-            else f"at least {lo} "
-            if lo > 0
-            else ""
-        )
+        if hi is None:
+            count = f"at least {lo} " if lo > 0 else ""
+        else:
+            count = f"{lo} " if hi == lo else f"{lo} to {hi} " if lo > 0 else f"at most {hi} "
         return f"a list of {count}{_about(self.of, 'noun')}"
 
-    def check(self, value: Any) -> Any:
-        if not isinstance(value, list) or not self.min_len <= len(value) <= (
-            self.max_len if self.max_len is not None else math.inf
-        ):
+    def prepare(self, value: Any) -> Any:
+        top = self.max_len if self.max_len is not None else math.inf
+        if not isinstance(value, list) or not self.min_len <= len(value) <= top:
             raise self.wrong(value)
         return value
 
-    def content(self) -> Any:
+    def native(self) -> Any:
         items = Annotated[list[_annotation(self.of)], Len(self.min_len, self.max_len)]  # type: ignore[valid-type,misc]
         return items if self.rule is None else Annotated[items, AfterValidator(self._rule)]
 
@@ -462,7 +443,7 @@ class NameMap(Container):
         more = f"at least {self.min_len} " if self.min_len > 0 else ""
         return f"a mapping of {more}names to {_about(self.of, 'noun')}"
 
-    def check(self, value: Any) -> Any:
+    def prepare(self, value: Any) -> Any:
         if not isinstance(value, dict) or len(value) < self.min_len:
             raise self.wrong(value)
         for key in value:
@@ -470,7 +451,7 @@ class NameMap(Container):
                 raise Invalid(f"bad key: expected a string, got {describe_raw(key)}", at=key)
         return value
 
-    def content(self) -> Any:
+    def native(self) -> Any:
         return Annotated[dict[str, _annotation(self.of)], Len(self.min_len)]  # type: ignore[misc]
 
 
@@ -489,8 +470,6 @@ class AnyOf(Container):
         return "one of: " + "; ".join(_about(a, "expected") for a in self.alternatives)
 
     def _pick(self, value: Any) -> str | None:
-        if value is None and self.nullable:
-            return "=null"
         kind = _kind(value)
         matching = [i for i, a in enumerate(self.alternatives) if kind in _about(a, "kinds")]
         for i in matching:
@@ -504,15 +483,13 @@ class AnyOf(Container):
             return str(i)
         return str(matching[0]) if len(matching) == 1 else None
 
-    @property
-    def type(self) -> Any:
+    def native(self) -> Any:
         members = [Annotated[_annotation(a), Tag(str(i))] for i, a in enumerate(self.alternatives)]
-        members += [Annotated[None, Tag("=null")]] if self.nullable else []
         expected = self.expected() + (" or null" if self.nullable else "")
         pick = Discriminator(
             self._pick, custom_error_type="dexik_either", custom_error_message=expected
         )
-        return Annotated[Union[tuple(members)], pick, self]  # noqa: UP007 - a runtime union
+        return Annotated[Union[tuple(members)], pick]  # noqa: UP007 - a runtime union
 
 
 # --------------------------------------------------------------------------------------------
