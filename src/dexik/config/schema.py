@@ -26,7 +26,8 @@ from typing import Annotated, Any, Literal, Union
 
 import pydantic
 from annotated_types import Len
-from pydantic import AfterValidator, Discriminator, Field, Tag, WrapValidator
+from pydantic import AfterValidator, Discriminator, Field, Tag
+from pydantic_core import core_schema
 
 from dexik.config.expr import ExpressionError, evaluate, number_hint
 from dexik.config.yamlio import (
@@ -86,9 +87,7 @@ class Invalid(ValueError):  # noqa: N818 - reads naturally in checks: raise Inva
         self.expected, self.allowed, self.empty = expected, allowed, empty
 
 
-# --------------------------------------------------------------------------------------------
-# Hints
-# --------------------------------------------------------------------------------------------
+# -- Hints -----------------------------------------------------------------------------------------
 
 _YAML11_TRUE, _YAML11_FALSE = {"yes", "on", "y"}, {"no", "off", "n"}
 _INF_NAN = {"inf", "+inf", "-inf", "infinity", "+infinity", "-infinity", "nan"}
@@ -145,9 +144,7 @@ def _fmt(number: float) -> str:
     return repr(number)
 
 
-# --------------------------------------------------------------------------------------------
-# Leaves
-# --------------------------------------------------------------------------------------------
+# -- Leaves ----------------------------------------------------------------------------------------
 
 
 class Leaf:
@@ -188,9 +185,11 @@ class Leaf:
     def type(self) -> Any:
         """The pydantic annotation: the native type, validated through this leaf."""
         native = self.native()
-        return Annotated[
-            native | None if self.nullable else native, WrapValidator(self._validate), self
-        ]
+        return Annotated[native | None if self.nullable else native, self]
+
+    def __get_pydantic_core_schema__(self, source: Any, handler: Any) -> Any:
+        # the wrap validator as a core schema: pydantic need not inspect its signature
+        return core_schema.no_info_wrap_validator_function(self._validate, handler(source))
 
     @functools.cached_property
     def _adapter(self) -> pydantic.TypeAdapter[Any]:
@@ -339,9 +338,7 @@ class Raw(Leaf):
     kinds = frozenset({"mapping", "sequence", "scalar"})
 
 
-# --------------------------------------------------------------------------------------------
-# Containers: pydantic's list, dict and discriminated union, with dexik's words for their shape
-# --------------------------------------------------------------------------------------------
+# -- Containers: pydantic's list, dict and discriminated union, with dexik's words for their shape -
 
 
 def _kind(value: Any) -> str:
@@ -375,7 +372,7 @@ class Container(Leaf):
 
     @property
     def type(self) -> Any:
-        return Annotated[self.native(), WrapValidator(self._validate), self]
+        return Annotated[self.native(), self]
 
     def __get_pydantic_json_schema__(self, core_schema: Any, handler: Any) -> dict[str, Any]:
         out: dict[str, Any] = handler(core_schema)
@@ -492,9 +489,7 @@ class AnyOf(Container):
         return Annotated[Union[tuple(members)], pick]  # noqa: UP007 - a runtime union
 
 
-# --------------------------------------------------------------------------------------------
-# Errors: from pydantic's location to the YAML node
-# --------------------------------------------------------------------------------------------
+# -- Errors: from pydantic's location to the YAML node ---------------------------------------------
 
 
 def _descend(node: Node, loc: Iterable[Any]) -> Node:
