@@ -17,7 +17,6 @@ YAML 1.1 spelling that was probably meant, a did-you-mean, a unit)::
 from __future__ import annotations
 
 import functools
-import json
 import math
 import os
 import re
@@ -376,7 +375,7 @@ class Container(Leaf):
 
     def __get_pydantic_json_schema__(self, core_schema: Any, handler: Any) -> dict[str, Any]:
         out: dict[str, Any] = handler(core_schema)
-        if "oneOf" in out:  # the alternatives may overlap (arithmetic text, 'auto')
+        if "oneOf" in out and isinstance(self, AnyOf):  # may overlap (arithmetic text, 'auto')
             out["anyOf"] = out.pop("oneOf")
         return {"anyOf": [out, {"type": "null"}]} if self.nullable else out
 
@@ -489,6 +488,47 @@ class AnyOf(Container):
         return Annotated[Union[tuple(members)], pick]  # noqa: UP007 - a runtime union
 
 
+class Tagged(Container):
+    """The discriminated union of ``variants`` (models) by ``key`` (``default``: the variant when
+    the key is absent)."""
+
+    kinds = frozenset({"mapping"})
+    noun = "mappings"
+
+    def __init__(self, key: str, variants: dict[str, Any], default: str | None = None) -> None:
+        super().__init__()
+        self.key, self.variants, self.default = key, variants, default
+        for tag, variant in variants.items():
+            variant.union = (key, tag, variants)
+
+    def expected(self) -> str:
+        return f"a mapping with {self.key}: one of {quote_list(self.variants)}"
+
+    def prepare(self, value: Any) -> Any:
+        if not isinstance(value, dict):
+            raise self.wrong(value)
+        tags = list(self.variants)
+        if self.key not in value and self.default is None:
+            message = f"missing required key {self.key!r} (one of {quote_list(tags)})"
+            raise Invalid(message, expected=f"a mapping with the key {self.key!r}", allowed=tags)
+        if self.key in value:
+            try:
+                Text(choices=tags)(value[self.key])
+            except Invalid as exc:
+                exc.at = (self.key, None)  # at the value, not at the key
+                raise
+        return value
+
+    def _pick(self, value: Any) -> str:
+        if isinstance(value, pydantic.BaseModel):
+            return f"{self.key}={getattr(value, self.key)}"
+        return f"{self.key}={value.get(self.key, self.default)}"
+
+    def native(self) -> Any:
+        members = tuple(Annotated[v, Tag(f"{self.key}={t}")] for t, v in self.variants.items())
+        return Annotated[Union[members], Discriminator(self._pick)]  # noqa: UP007 - runtime
+
+
 # -- Errors: from pydantic's location to the YAML node ---------------------------------------------
 
 
@@ -540,22 +580,6 @@ def _from_pydantic(root: Node, error: Any) -> ValidationError:
     kind = error["type"]
     if isinstance(ctx.get("error"), Invalid):
         return _located(node, ctx["error"])
-    if kind == "dexik_tag":
-        key, tags = json.loads(error["msg"])
-        if not node.is_mapping:
-            expected = f"a mapping with {key}: one of {quote_list(tags)}"
-            return _located(
-                node, Invalid(f"expected {expected}, got {node.describe()}", empty=True)
-            )
-        if key not in node:
-            message = f"missing required key {key!r} (one of {quote_list(tags)})"
-            return _located(
-                node, Invalid(message, expected=f"a mapping with the key {key!r}", allowed=tags)
-            )
-        try:
-            Text(choices=tags)(node[key].to_python())
-        except Invalid as exc:
-            return _located(node[key], exc)
     if kind == "dexik_either":
         message = f"expected {error['msg']}, got {node.describe()}"
         return _located(node, Invalid(message, expected=error["msg"], empty=True))

@@ -17,21 +17,12 @@ Task types come from :mod:`dexik.tasks.registry` (each task file declares its ow
 data); :data:`TASK`, :data:`LEVEL` and :data:`CONFIG` follow the registry.
 """
 
-import json
 import math
 import types
 from collections.abc import Callable, Iterator
 from typing import Annotated, Any, ClassVar, Literal, Union, get_args, get_origin
 
-from pydantic import (
-    BaseModel,
-    ConfigDict,
-    Discriminator,
-    Field,
-    Tag,
-    create_model,
-    model_validator,
-)
+from pydantic import BaseModel, ConfigDict, Field, create_model, model_validator
 from pydantic.fields import FieldInfo
 
 from dexik.config.schema import (
@@ -43,6 +34,7 @@ from dexik.config.schema import (
     Number,
     Raw,
     Seq,
+    Tagged,
     Text,
     quote_list,
 )
@@ -136,38 +128,10 @@ class Section(BaseModel):
         return None
 
 
-class Tagged:
-    """Marks a discriminated union: ``key`` chooses one of ``variants``."""
-
-    def __init__(self, key: str, variants: dict[str, type[Section]], default: str | None) -> None:
-        self.key, self.variants, self.default = key, variants, default
-
-    def expected(self) -> str:
-        return f"a mapping with {self.key}: one of {quote_list(self.variants)}"
-
-
 def tagged(key: str, variants: dict[str, type[Section]], default: str | None = None) -> Any:
     """The discriminated union of ``variants`` by ``key`` (``default``: the variant when the key
     is absent)."""
-    for tag, variant in variants.items():
-        variant.union = (key, tag, variants)
-
-    def pick(value: Any) -> str | None:
-        if isinstance(value, BaseModel):
-            return f"{key}={getattr(value, key)}"
-        tag = value.get(key, default) if isinstance(value, dict) else None
-        return f"{key}={tag}" if isinstance(tag, str) and tag in variants else None
-
-    members = tuple(Annotated[v, Tag(f"{key}={t}")] for t, v in variants.items())
-    return Annotated[
-        Union[members],  # noqa: UP007 - a runtime union of the variants
-        Discriminator(
-            pick,
-            custom_error_type="dexik_tag",
-            custom_error_message=json.dumps([key, list(variants)]),
-        ),
-        Tagged(key, variants, default),
-    ]
+    return Tagged(key, variants, default).type
 
 
 def items(of: Any, min_len: int = 0, *, nullable: bool = False) -> Any:
