@@ -150,24 +150,13 @@ def annotation(f: FieldInfo) -> Any:
     return Annotated[params] if f.metadata else f.annotation
 
 
-def _parts(ann: Any) -> tuple[Any, list[Any]]:
-    if get_origin(ann) is Annotated:
-        base, *meta = get_args(ann)
-        return base, meta
-    return ann, []
-
-
 def _markers(ann: Any) -> Iterator[Any]:
-    """What an annotation holds: Leaf, Tagged, Section classes, looking through Optional."""
-    if isinstance(ann, Leaf):
-        yield ann
-        return
-    base, meta = _parts(ann)
-    for m in meta:
-        if isinstance(m, (Leaf, Tagged)):
-            yield m
-            return
-    if isinstance(base, type) and issubclass(base, Section):
+    """What an annotation holds: leaves (Tagged too) and Section classes, through Optional."""
+    base, *meta = get_args(ann) if get_origin(ann) is Annotated else (ann,)
+    leaves = [m for m in (ann, *meta) if isinstance(m, Leaf)]
+    if leaves:
+        yield leaves[0]
+    elif isinstance(base, type) and issubclass(base, Section):
         yield base
     elif get_origin(base) in (Union, types.UnionType):
         for arg in get_args(base):
