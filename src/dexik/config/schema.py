@@ -505,6 +505,8 @@ class Tagged(Container):
         return f"a mapping with {self.key}: one of {quote_list(self.variants)}"
 
     def prepare(self, value: Any) -> Any:
+        if isinstance(value, pydantic.BaseModel):  # a variant already
+            return value
         if not isinstance(value, dict):
             raise self.wrong(value)
         tags = list(self.variants)

@@ -734,15 +734,14 @@ def task_leaf(field: TaskField | Leaf) -> Leaf:
     """The leaf of a task parameter declared as plain data (a :class:`Leaf` is used as is)."""
     if isinstance(field, Leaf):
         return field
-    bounds = {k: getattr(field, k) for k in ("min", "max", "exclusive_min")}
-    number = Number(**{k: v for k, v in bounds.items() if v is not None})
+    bounds = {k: v for k in ("min", "max", "exclusive_min") if (v := getattr(field, k)) is not None}
+    number, null = Number(**bounds), dict[str, Any](nullable=field.nullable)
     lengths: dict[str, Any] = {"min_len": field.min_len or 0, "max_len": field.max_len}
-    null: dict[str, Any] = {"nullable": field.nullable}
     kinds: dict[str, Callable[[], Leaf]] = {
         "string": lambda: Text(**null),
         "name": lambda: Text(min_len=1, **null),
         "names": lambda: Seq(Text(min_len=1), **lengths, **null),
-        "number": lambda: Number(**{k: v for k, v in bounds.items() if v is not None}, **null),
+        "number": lambda: Number(**bounds, **null),
         "numbers": lambda: Seq(number, **lengths, **null),
         "number-or-numbers": lambda: AnyOf(number, Seq(number, **lengths), **null),
         "number-map": lambda: NameMap(number, **null),
