@@ -183,12 +183,23 @@ class Leaf:
     @property
     def type(self) -> Any:
         """The pydantic annotation: the native type, validated through this leaf."""
-        native = self.native()
-        return Annotated[native | None if self.nullable else native, self]
+        return Annotated[self.native(), self]
 
     def __get_pydantic_core_schema__(self, source: Any, handler: Any) -> Any:
         # the wrap validator as a core schema: pydantic need not inspect its signature
         return core_schema.no_info_wrap_validator_function(self._validate, handler(source))
+
+    def _json(self, out: dict[str, Any]) -> dict[str, Any]:
+        return out
+
+    def __get_pydantic_json_schema__(self, core_schema: Any, handler: Any) -> dict[str, Any]:
+        """The native type's schema, or null (``_validate`` lets null through, not pydantic)."""
+        out = self._json(handler(core_schema))
+        if not self.nullable:
+            return out
+        if "anyOf" in out and not isinstance(self, Container):
+            return {"anyOf": [*out["anyOf"], {"type": "null"}]}
+        return {"anyOf": [out, {"type": "null"}]}
 
     @functools.cached_property
     def _adapter(self) -> pydantic.TypeAdapter[Any]:
@@ -237,11 +248,14 @@ class Number(Leaf):
         return f"a number {self._bounds()}".rstrip()
 
     def native(self) -> Any:
+        """A float: ``prepare`` has evaluated the text (the JSON Schema also accepts text)."""
         bounds = Field(
             ge=self.min, gt=self.exclusive_min, le=self.max, allow_inf_nan=not self.finite
         )
-        text = Annotated[str, Field(title="arithmetic with pi, e.g. 'pi/2'")]
-        return Union[Annotated[float, bounds], text]  # noqa: UP007 - a runtime union
+        return Annotated[float, bounds]
+
+    def _json(self, out: dict[str, Any]) -> dict[str, Any]:
+        return {"anyOf": [out, {"title": "arithmetic with pi, e.g. 'pi/2'", "type": "string"}]}
 
     def prepare(self, value: Any) -> Any:
         x = value
@@ -373,12 +387,6 @@ class Container(Leaf):
     def type(self) -> Any:
         return Annotated[self.native(), self]
 
-    def __get_pydantic_json_schema__(self, core_schema: Any, handler: Any) -> dict[str, Any]:
-        out: dict[str, Any] = handler(core_schema)
-        if "oneOf" in out and isinstance(self, AnyOf):  # may overlap (arithmetic text, 'auto')
-            out["anyOf"] = out.pop("oneOf")
-        return {"anyOf": [out, {"type": "null"}]} if self.nullable else out
-
 
 class Seq(Container):
     """A list of ``of`` (``length``, or ``min_len`` to ``max_len`` items); ``check(items)``
@@ -478,6 +486,11 @@ class AnyOf(Container):
                 continue
             return str(i)
         return str(matching[0]) if len(matching) == 1 else None
+
+    def _json(self, out: dict[str, Any]) -> dict[str, Any]:
+        if "oneOf" in out:  # the alternatives may overlap (arithmetic text, 'auto')
+            out["anyOf"] = out.pop("oneOf")
+        return out
 
     def native(self) -> Any:
         members = [Annotated[_annotation(a), Tag(str(i))] for i, a in enumerate(self.alternatives)]
