@@ -4,9 +4,11 @@ The models (:mod:`dexik.config.spec`) are pydantic v2 models whose single values
 of this module: :class:`Number` (also arithmetic text with ``pi``), :class:`Text`,
 :class:`Flag`, :class:`Raw`. Leaves are strict (YAML 1.2 reads ``1e-6`` as a float and ``off``
 as the string ``'off'``; no string becomes a number or a boolean) and fail with an
-:class:`Invalid` that says what was expected. :class:`Seq`, :class:`NameMap` and :class:`AnyOf`
-are pydantic's ``list``, ``dict`` and discriminated union of leaves or models (pydantic validates
-the items and locates their errors), with the words for their own shape. :func:`load_config` maps
+:class:`Invalid` that says what was expected. :class:`Seq`, :class:`NameMap`, :class:`AnyOf`
+and :class:`Tagged` are pydantic's ``list``, ``dict`` and discriminated unions of leaves or models
+(pydantic validates the items and locates their errors), with the words for their own shape. Each
+leaf is a wrap validator around its pydantic type and lets ``null`` through itself when it is
+nullable (no union with ``None`` to build). :func:`load_config` maps
 pydantic's error back to the YAML node it names and raises a :class:`ValidationError` (a
 :class:`~dexik.exceptions.ConfigError`) with the file, line, column, key path and a hint (the
 YAML 1.1 spelling that was probably meant, a did-you-mean, a unit)::
