@@ -384,12 +384,15 @@ class SpherePatch(Section):
     upper: PATCH_BOUND = F([INF, 1.5], "upper bounds of (longitude, latitude) (rad)")
 
 
+PATCH = F(Patch, "the patch of the surface a contact may use (xi = (u, v))")
+
+
 class PlaneSurface(Section):
     type: Literal["plane"] = "plane"
     origin: VEC3 = F([0.0, 0.0, 0.0], "the plane's point at (u, v) = (0, 0) (m)")
     u_axis: VEC3 = F([1.0, 0.0, 0.0], "direction of the chart coordinate u (xi = (u, v), m)")
     v_axis: VEC3 = F([0.0, 1.0, 0.0], "direction of the chart coordinate v")
-    bounds: Patch = F(Patch, "the patch of the surface a contact may use (xi = (u, v))")
+    bounds: Patch = PATCH
 
 
 class SphereSurface(Section):
@@ -404,7 +407,7 @@ class CylinderSurface(Section):
     radius: POSITIVE = F(description="radius of the cylinder (m)")
     center: VEC3 = F([0.0, 0.0, 0.0], "a point of the cylinder's axis, in the object frame (m)")
     axis: VEC3 = F([0.0, 0.0, 1.0], "direction of the cylinder's axis")
-    bounds: Patch = F(Patch, "the patch of the surface a contact may use (xi = (u, v))")
+    bounds: Patch = PATCH
 
 
 SURFACE = tagged(
@@ -538,6 +541,11 @@ class System(Section):
 # -- The trajectory --------------------------------------------------------------------------------
 
 LAW = choice(*sorted(TIME_LAWS))
+SEGMENT_LAW = F(
+    "quintic",
+    "the time law s(t) along the segment (quintic: zero velocity and acceleration at both ends)",
+)
+END_ORIENTATION = F(None, "the orientation reached at the segment's end (held if absent)")
 
 
 class Pause(Section):
@@ -549,12 +557,8 @@ class LineSegment(Section):
     type: Literal["line"] = "line"
     to: POINT = F(description="the end point of the straight line (m)")
     duration: POSITIVE = F(description="time taken by the line (s)")
-    law: LAW = F(
-        "quintic",
-        "the time law s(t) along the segment (quintic: zero velocity and acceleration at both "
-        "ends)",
-    )
-    orientation: ORIENTATION | None = F(None, "orientation reached at the end (held if absent)")
+    law: LAW = SEGMENT_LAW
+    orientation: ORIENTATION | None = END_ORIENTATION
 
 
 class ArcSegment(Section):
@@ -564,16 +568,11 @@ class ArcSegment(Section):
     from_: NUM = F(alias="from", description="the polar angle where the arc starts (rad)")
     to: NUM = F(description="the polar angle where the arc ends (rad; below 'from': clockwise)")
     duration: POSITIVE = F(description="time taken by the arc (s)")
-    law: LAW = F(
-        "quintic",
-        "the time law s(t) along the arc (quintic: zero velocity and acceleration at both ends)",
-    )
+    law: LAW = SEGMENT_LAW
     normal: Seq(Number(), 3, nullable=True).type = F(
         None, "the arc's plane normal (spatial arcs; null: z)"
     )
-    orientation: ORIENTATION | None = F(
-        None, "orientation reached at the end of the arc (held if absent)"
-    )
+    orientation: ORIENTATION | None = END_ORIENTATION
 
 
 SEGMENT = tagged("type", {"pause": Pause, "line": LineSegment, "arc": ArcSegment})
