@@ -66,7 +66,7 @@ class Section(BaseModel):
         extra="forbid", strict=True, protected_namespaces=(), defer_build=True
     )
     #: (key, tag, variants) when this model is a variant of a tagged union
-    union: ClassVar[tuple[str, str, dict[str, type["Section"]]] | None] = None
+    union: ClassVar[tuple[str, str, dict[str, Any]] | None] = None
 
     @classmethod
     def yaml_keys(cls) -> dict[str, FieldInfo]:
