@@ -4,9 +4,11 @@ The models (:mod:`dexik.config.spec`) are pydantic v2 models whose single values
 of this module: :class:`Number` (also arithmetic text with ``pi``), :class:`Text`,
 :class:`Flag`, :class:`Raw`. Leaves are strict (YAML 1.2 reads ``1e-6`` as a float and ``off``
 as the string ``'off'``; no string becomes a number or a boolean) and fail with an
-:class:`Invalid` that says what was expected. :class:`Seq`, :class:`NameMap` and :class:`AnyOf`
-are pydantic's ``list``, ``dict`` and discriminated union of leaves or models (pydantic validates
-the items and locates their errors), with the words for their own shape. :func:`load_config` maps
+:class:`Invalid` that says what was expected. :class:`Seq`, :class:`NameMap`, :class:`AnyOf`
+and :class:`Tagged` are pydantic's ``list``, ``dict`` and discriminated unions of leaves or models
+(pydantic validates the items and locates their errors), with the words for their own shape. Each
+leaf is a wrap validator around its pydantic type and lets ``null`` through itself when it is
+nullable (no union with ``None`` to build). :func:`load_config` maps
 pydantic's error back to the YAML node it names and raises a :class:`ValidationError` (a
 :class:`~dexik.exceptions.ConfigError`) with the file, line, column, key path and a hint (the
 YAML 1.1 spelling that was probably meant, a did-you-mean, a unit)::
@@ -17,7 +19,6 @@ YAML 1.1 spelling that was probably meant, a did-you-mean, a unit)::
 from __future__ import annotations
 
 import functools
-import json
 import math
 import os
 import re
@@ -26,7 +27,8 @@ from typing import Annotated, Any, Literal, Union
 
 import pydantic
 from annotated_types import Len
-from pydantic import AfterValidator, Discriminator, Field, Tag, WrapValidator
+from pydantic import AfterValidator, Discriminator, Field, Tag
+from pydantic_core import core_schema
 
 from dexik.config.expr import ExpressionError, evaluate, number_hint
 from dexik.config.yamlio import (
@@ -86,9 +88,7 @@ class Invalid(ValueError):  # noqa: N818 - reads naturally in checks: raise Inva
         self.expected, self.allowed, self.empty = expected, allowed, empty
 
 
-# --------------------------------------------------------------------------------------------
-# Hints
-# --------------------------------------------------------------------------------------------
+# -- Hints -----------------------------------------------------------------------------------------
 
 _YAML11_TRUE, _YAML11_FALSE = {"yes", "on", "y"}, {"no", "off", "n"}
 _INF_NAN = {"inf", "+inf", "-inf", "infinity", "+infinity", "-infinity", "nan"}
@@ -145,9 +145,7 @@ def _fmt(number: float) -> str:
     return repr(number)
 
 
-# --------------------------------------------------------------------------------------------
-# Leaves
-# --------------------------------------------------------------------------------------------
+# -- Leaves ----------------------------------------------------------------------------------------
 
 
 class Leaf:
@@ -187,10 +185,23 @@ class Leaf:
     @property
     def type(self) -> Any:
         """The pydantic annotation: the native type, validated through this leaf."""
-        native = self.native()
-        return Annotated[
-            native | None if self.nullable else native, WrapValidator(self._validate), self
-        ]
+        return Annotated[self.native(), self]
+
+    def __get_pydantic_core_schema__(self, source: Any, handler: Any) -> Any:
+        # the wrap validator as a core schema: pydantic need not inspect its signature
+        return core_schema.no_info_wrap_validator_function(self._validate, handler(source))
+
+    def _json(self, out: dict[str, Any]) -> dict[str, Any]:
+        return out
+
+    def __get_pydantic_json_schema__(self, core_schema: Any, handler: Any) -> dict[str, Any]:
+        """The native type's schema, or null (``_validate`` lets null through, not pydantic)."""
+        out = self._json(handler(core_schema))
+        if not self.nullable:
+            return out
+        if "anyOf" in out and not isinstance(self, Container):
+            return {"anyOf": [*out["anyOf"], {"type": "null"}]}
+        return {"anyOf": [out, {"type": "null"}]}
 
     @functools.cached_property
     def _adapter(self) -> pydantic.TypeAdapter[Any]:
@@ -239,11 +250,14 @@ class Number(Leaf):
         return f"a number {self._bounds()}".rstrip()
 
     def native(self) -> Any:
+        """A float: ``prepare`` has evaluated the text (the JSON Schema also accepts text)."""
         bounds = Field(
             ge=self.min, gt=self.exclusive_min, le=self.max, allow_inf_nan=not self.finite
         )
-        text = Annotated[str, Field(title="arithmetic with pi, e.g. 'pi/2'")]
-        return Union[Annotated[float, bounds], text]  # noqa: UP007 - a runtime union
+        return Annotated[float, bounds]
+
+    def _json(self, out: dict[str, Any]) -> dict[str, Any]:
+        return {"anyOf": [out, {"title": "arithmetic with pi, e.g. 'pi/2'", "type": "string"}]}
 
     def prepare(self, value: Any) -> Any:
         x = value
@@ -339,9 +353,7 @@ class Raw(Leaf):
     kinds = frozenset({"mapping", "sequence", "scalar"})
 
 
-# --------------------------------------------------------------------------------------------
-# Containers: pydantic's list, dict and discriminated union, with dexik's words for their shape
-# --------------------------------------------------------------------------------------------
+# -- Containers: pydantic's list, dict and discriminated union, with dexik's words for their shape -
 
 
 def _kind(value: Any) -> str:
@@ -366,33 +378,16 @@ def _annotation(of: Any) -> Any:
 
 
 class Container(Leaf):
-    """A value that pydantic validates from its parts (``type``); the leaf checks its shape
-    (``check``, before the items) and words what it expects. ``of``: a leaf, a model or a union
-    of models."""
+    """A value that pydantic validates from its parts (``native``, whose errors keep their
+    place); ``prepare`` checks its shape before the parts. ``of``: a leaf, a model or a union of
+    models."""
 
-    def __call__(self, value: Any) -> Any:
-        return self.check(value)
-
-    def check(self, value: Any) -> Any:
-        return value
-
-    def content(self) -> Any:
-        raise NotImplementedError
+    def _validate(self, value: Any, handler: Any) -> Any:
+        return None if value is None and self.nullable else handler(self.prepare(value))
 
     @property
     def type(self) -> Any:
-        value = Annotated[self.content(), pydantic.BeforeValidator(self)]  # type: ignore[valid-type]
-        if not self.nullable:
-            return Annotated[value, self]
-        members = (Annotated[value, Tag("=value")], Annotated[None, Tag("=null")])
-        pick = Discriminator(lambda v: "=null" if v is None else "=value")
-        return Annotated[Union[members], pick, self]  # noqa: UP007 - a runtime union
-
-    def __get_pydantic_json_schema__(self, core_schema: Any, handler: Any) -> dict[str, Any]:
-        out: dict[str, Any] = handler(core_schema)
-        if "oneOf" in out:  # the alternatives may overlap (arithmetic text, 'auto')
-            out["anyOf"] = out.pop("oneOf")
-        return out
+        return Annotated[self.native(), self]
 
 
 class Seq(Container):
@@ -418,27 +413,19 @@ class Seq(Container):
 
     def expected(self) -> str:
         lo, hi = self.min_len, self.max_len
-        count = (
-            f"{lo} "
-            if hi is not None and hi == lo
-            else f"{lo} to {hi} "
-            if hi is not None and lo > 0
-            else f"at most {hi} "
-            if hi is not None
-            else f"at least {lo} "
-            if lo > 0
-            else ""
-        )
+        if hi is None:
+            count = f"at least {lo} " if lo > 0 else ""
+        else:
+            count = f"{lo} " if hi == lo else f"{lo} to {hi} " if lo > 0 else f"at most {hi} "
         return f"a list of {count}{_about(self.of, 'noun')}"
 
-    def check(self, value: Any) -> Any:
-        if not isinstance(value, list) or not self.min_len <= len(value) <= (
-            self.max_len if self.max_len is not None else math.inf
-        ):
+    def prepare(self, value: Any) -> Any:
+        top = self.max_len if self.max_len is not None else math.inf
+        if not isinstance(value, list) or not self.min_len <= len(value) <= top:
             raise self.wrong(value)
         return value
 
-    def content(self) -> Any:
+    def native(self) -> Any:
         items = Annotated[list[_annotation(self.of)], Len(self.min_len, self.max_len)]  # type: ignore[valid-type,misc]
         return items if self.rule is None else Annotated[items, AfterValidator(self._rule)]
 
@@ -462,7 +449,7 @@ class NameMap(Container):
         more = f"at least {self.min_len} " if self.min_len > 0 else ""
         return f"a mapping of {more}names to {_about(self.of, 'noun')}"
 
-    def check(self, value: Any) -> Any:
+    def prepare(self, value: Any) -> Any:
         if not isinstance(value, dict) or len(value) < self.min_len:
             raise self.wrong(value)
         for key in value:
@@ -470,7 +457,7 @@ class NameMap(Container):
                 raise Invalid(f"bad key: expected a string, got {describe_raw(key)}", at=key)
         return value
 
-    def content(self) -> Any:
+    def native(self) -> Any:
         return Annotated[dict[str, _annotation(self.of)], Len(self.min_len)]  # type: ignore[misc]
 
 
@@ -489,8 +476,6 @@ class AnyOf(Container):
         return "one of: " + "; ".join(_about(a, "expected") for a in self.alternatives)
 
     def _pick(self, value: Any) -> str | None:
-        if value is None and self.nullable:
-            return "=null"
         kind = _kind(value)
         matching = [i for i, a in enumerate(self.alternatives) if kind in _about(a, "kinds")]
         for i in matching:
@@ -504,20 +489,64 @@ class AnyOf(Container):
             return str(i)
         return str(matching[0]) if len(matching) == 1 else None
 
-    @property
-    def type(self) -> Any:
+    def _json(self, out: dict[str, Any]) -> dict[str, Any]:
+        if "oneOf" in out:  # the alternatives may overlap (arithmetic text, 'auto')
+            out["anyOf"] = out.pop("oneOf")
+        return out
+
+    def native(self) -> Any:
         members = [Annotated[_annotation(a), Tag(str(i))] for i, a in enumerate(self.alternatives)]
-        members += [Annotated[None, Tag("=null")]] if self.nullable else []
         expected = self.expected() + (" or null" if self.nullable else "")
         pick = Discriminator(
             self._pick, custom_error_type="dexik_either", custom_error_message=expected
         )
-        return Annotated[Union[tuple(members)], pick, self]  # noqa: UP007 - a runtime union
+        return Annotated[Union[tuple(members)], pick]  # noqa: UP007 - a runtime union
 
 
-# --------------------------------------------------------------------------------------------
-# Errors: from pydantic's location to the YAML node
-# --------------------------------------------------------------------------------------------
+class Tagged(Container):
+    """The discriminated union of ``variants`` (models) by ``key`` (``default``: the variant when
+    the key is absent)."""
+
+    kinds = frozenset({"mapping"})
+    noun = "mappings"
+
+    def __init__(self, key: str, variants: dict[str, Any], default: str | None = None) -> None:
+        super().__init__()
+        self.key, self.variants, self.default = key, variants, default
+        for tag, variant in variants.items():
+            variant.union = (key, tag, variants)
+
+    def expected(self) -> str:
+        return f"a mapping with {self.key}: one of {quote_list(self.variants)}"
+
+    def prepare(self, value: Any) -> Any:
+        if isinstance(value, pydantic.BaseModel):  # a variant already
+            return value
+        if not isinstance(value, dict):
+            raise self.wrong(value)
+        tags = list(self.variants)
+        if self.key not in value and self.default is None:
+            message = f"missing required key {self.key!r} (one of {quote_list(tags)})"
+            raise Invalid(message, expected=f"a mapping with the key {self.key!r}", allowed=tags)
+        if self.key in value:
+            try:
+                Text(choices=tags)(value[self.key])
+            except Invalid as exc:
+                exc.at = (self.key, None)  # at the value, not at the key
+                raise
+        return value
+
+    def _pick(self, value: Any) -> str:
+        if isinstance(value, pydantic.BaseModel):
+            return f"{self.key}={getattr(value, self.key)}"
+        return f"{self.key}={value.get(self.key, self.default)}"
+
+    def native(self) -> Any:
+        members = tuple(Annotated[v, Tag(f"{self.key}={t}")] for t, v in self.variants.items())
+        return Annotated[Union[members], Discriminator(self._pick)]  # noqa: UP007 - runtime
+
+
+# -- Errors: from pydantic's location to the YAML node ---------------------------------------------
 
 
 def _descend(node: Node, loc: Iterable[Any]) -> Node:
@@ -568,26 +597,24 @@ def _from_pydantic(root: Node, error: Any) -> ValidationError:
     kind = error["type"]
     if isinstance(ctx.get("error"), Invalid):
         return _located(node, ctx["error"])
-    if kind == "dexik_tag":
-        key, tags = json.loads(error["msg"])
-        if not node.is_mapping:
-            expected = f"a mapping with {key}: one of {quote_list(tags)}"
-            return _located(
-                node, Invalid(f"expected {expected}, got {node.describe()}", empty=True)
-            )
-        if key not in node:
-            message = f"missing required key {key!r} (one of {quote_list(tags)})"
-            return _located(
-                node, Invalid(message, expected=f"a mapping with the key {key!r}", allowed=tags)
-            )
-        try:
-            Text(choices=tags)(node[key].to_python())
-        except Invalid as exc:
-            return _located(node[key], exc)
     if kind == "dexik_either":
         message = f"expected {error['msg']}, got {node.describe()}"
         return _located(node, Invalid(message, expected=error["msg"], empty=True))
     return _located(node, Invalid(str(error["msg"])))  # pragma: no cover - every leaf is ours
+
+
+def read_config(
+    source: str | bytes | os.PathLike[str] | Node,
+    overrides: Iterable[str] = (),
+    *,
+    filename: str | None = None,
+) -> Node:
+    """The document of ``source`` with its ``include`` read in and ``overrides`` applied (they may
+    add keys the file leaves out: the model then refuses misspelt ones, naming ``--set``)."""
+    node = source if isinstance(source, Node) else load_yaml(source, filename=filename)
+    overrides = list(overrides)
+    node = resolve_includes(node)
+    return apply_overrides(node, overrides, allow_new=True) if overrides else node
 
 
 def load_config(
@@ -598,17 +625,8 @@ def load_config(
     filename: str | None = None,
 ) -> dict[str, Any]:
     """Load a YAML file (or text, or a :class:`Node`), apply ``--set`` overrides and validate it
-    with ``model``: plain data with every default filled in.
-
-    Overrides may add keys that the file leaves out (``allow_new=True``): the model then
-    rejects misspelt ones, naming ``--set KEY=VALUE`` as their origin.
-    """
-    node = resolve_includes(
-        source if isinstance(source, Node) else load_yaml(source, filename=filename)
-    )
-    overrides = list(overrides)
-    if overrides:
-        node = apply_overrides(node, overrides, allow_new=True)
+    with ``model``: plain data with every default filled in (see :func:`read_config`)."""
+    node = read_config(source, overrides, filename=filename)
     try:
         validated = model.model_validate(node.to_python())
     except pydantic.ValidationError as exc:

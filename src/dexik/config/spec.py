@@ -17,21 +17,12 @@ Task types come from :mod:`dexik.tasks.registry` (each task file declares its ow
 data); :data:`TASK`, :data:`LEVEL` and :data:`CONFIG` follow the registry.
 """
 
-import json
 import math
 import types
 from collections.abc import Callable, Iterator
 from typing import Annotated, Any, ClassVar, Literal, Union, get_args, get_origin
 
-from pydantic import (
-    BaseModel,
-    ConfigDict,
-    Discriminator,
-    Field,
-    Tag,
-    create_model,
-    model_validator,
-)
+from pydantic import BaseModel, ConfigDict, Field, create_model, model_validator
 from pydantic.fields import FieldInfo
 
 from dexik.config.schema import (
@@ -43,6 +34,7 @@ from dexik.config.schema import (
     Number,
     Raw,
     Seq,
+    Tagged,
     Text,
     quote_list,
 )
@@ -63,9 +55,7 @@ def F(default: Any = ..., description: str | None = None, alias: str | None = No
     return Field(default, description=description, alias=alias)
 
 
-# --------------------------------------------------------------------------------------------
-# Building blocks
-# --------------------------------------------------------------------------------------------
+# -- Building blocks -------------------------------------------------------------------------------
 
 
 class Section(BaseModel):
@@ -76,7 +66,7 @@ class Section(BaseModel):
         extra="forbid", strict=True, protected_namespaces=(), defer_build=True
     )
     #: (key, tag, variants) when this model is a variant of a tagged union
-    union: ClassVar[tuple[str, str, dict[str, type["Section"]]] | None] = None
+    union: ClassVar[tuple[str, str, dict[str, Any]] | None] = None
 
     @classmethod
     def yaml_keys(cls) -> dict[str, FieldInfo]:
@@ -138,38 +128,10 @@ class Section(BaseModel):
         return None
 
 
-class Tagged:
-    """Marks a discriminated union: ``key`` chooses one of ``variants``."""
-
-    def __init__(self, key: str, variants: dict[str, type[Section]], default: str | None) -> None:
-        self.key, self.variants, self.default = key, variants, default
-
-    def expected(self) -> str:
-        return f"a mapping with {self.key}: one of {quote_list(self.variants)}"
-
-
 def tagged(key: str, variants: dict[str, type[Section]], default: str | None = None) -> Any:
     """The discriminated union of ``variants`` by ``key`` (``default``: the variant when the key
     is absent)."""
-    for tag, variant in variants.items():
-        variant.union = (key, tag, variants)
-
-    def pick(value: Any) -> str | None:
-        if isinstance(value, BaseModel):
-            return f"{key}={getattr(value, key)}"
-        tag = value.get(key, default) if isinstance(value, dict) else None
-        return f"{key}={tag}" if isinstance(tag, str) and tag in variants else None
-
-    members = tuple(Annotated[v, Tag(f"{key}={t}")] for t, v in variants.items())
-    return Annotated[
-        Union[members],  # noqa: UP007 - a runtime union of the variants
-        Discriminator(
-            pick,
-            custom_error_type="dexik_tag",
-            custom_error_message=json.dumps([key, list(variants)]),
-        ),
-        Tagged(key, variants, default),
-    ]
+    return Tagged(key, variants, default).type
 
 
 def items(of: Any, min_len: int = 0, *, nullable: bool = False) -> Any:
@@ -188,24 +150,13 @@ def annotation(f: FieldInfo) -> Any:
     return Annotated[params] if f.metadata else f.annotation
 
 
-def _parts(ann: Any) -> tuple[Any, list[Any]]:
-    if get_origin(ann) is Annotated:
-        base, *meta = get_args(ann)
-        return base, meta
-    return ann, []
-
-
 def _markers(ann: Any) -> Iterator[Any]:
-    """What an annotation holds: Leaf, Tagged, Section classes, looking through Optional."""
-    if isinstance(ann, Leaf):
-        yield ann
-        return
-    base, meta = _parts(ann)
-    for m in meta:
-        if isinstance(m, (Leaf, Tagged)):
-            yield m
-            return
-    if isinstance(base, type) and issubclass(base, Section):
+    """What an annotation holds: leaves (Tagged too) and Section classes, through Optional."""
+    base, *meta = get_args(ann) if get_origin(ann) is Annotated else (ann,)
+    leaves = [m for m in (ann, *meta) if isinstance(m, Leaf)]
+    if leaves:
+        yield leaves[0]
+    elif isinstance(base, type) and issubclass(base, Section):
         yield base
     elif get_origin(base) in (Union, types.UnionType):
         for arg in get_args(base):
@@ -261,9 +212,7 @@ def choice(*names: str, nullable: bool = False) -> Any:
     return Text(choices=names, nullable=nullable).type
 
 
-# --------------------------------------------------------------------------------------------
-# The hand
-# --------------------------------------------------------------------------------------------
+# -- The hand --------------------------------------------------------------------------------------
 
 
 class Origin(Section):
@@ -308,6 +257,13 @@ class PlanarChain(Section):
                 f"{len(self.joints)} joints but {len(self.lengths)} lengths; they must match",
                 at="lengths",
             )
+        for name in self.limits:
+            if name not in self.joints:
+                joints = quote_list(self.joints)
+                raise Invalid(
+                    f"limits name {name!r}, not a joint of this chain ({joints})",
+                    at=("limits", name),
+                )
         return self
 
 
@@ -379,9 +335,7 @@ class Hand(Section):
         return self
 
 
-# --------------------------------------------------------------------------------------------
-# The object, the contacts, the initial state
-# --------------------------------------------------------------------------------------------
+# -- The object, the contacts, the initial state ---------------------------------------------------
 
 PATCH_BOUND = Seq(Number(finite=False), 2).type
 
@@ -430,12 +384,15 @@ class SpherePatch(Section):
     upper: PATCH_BOUND = F([INF, 1.5], "upper bounds of (longitude, latitude) (rad)")
 
 
+PATCH = F(Patch, "the patch of the surface a contact may use (xi = (u, v))")
+
+
 class PlaneSurface(Section):
     type: Literal["plane"] = "plane"
     origin: VEC3 = F([0.0, 0.0, 0.0], "the plane's point at (u, v) = (0, 0) (m)")
     u_axis: VEC3 = F([1.0, 0.0, 0.0], "direction of the chart coordinate u (xi = (u, v), m)")
     v_axis: VEC3 = F([0.0, 1.0, 0.0], "direction of the chart coordinate v")
-    bounds: Patch = F(Patch, "the patch of the surface a contact may use (xi = (u, v))")
+    bounds: Patch = PATCH
 
 
 class SphereSurface(Section):
@@ -450,7 +407,7 @@ class CylinderSurface(Section):
     radius: POSITIVE = F(description="radius of the cylinder (m)")
     center: VEC3 = F([0.0, 0.0, 0.0], "a point of the cylinder's axis, in the object frame (m)")
     axis: VEC3 = F([0.0, 0.0, 1.0], "direction of the cylinder's axis")
-    bounds: Patch = F(Patch, "the patch of the surface a contact may use (xi = (u, v))")
+    bounds: Patch = PATCH
 
 
 SURFACE = tagged(
@@ -581,11 +538,14 @@ class System(Section):
     )
 
 
-# --------------------------------------------------------------------------------------------
-# The trajectory
-# --------------------------------------------------------------------------------------------
+# -- The trajectory --------------------------------------------------------------------------------
 
 LAW = choice(*sorted(TIME_LAWS))
+SEGMENT_LAW = F(
+    "quintic",
+    "the time law s(t) along the segment (quintic: zero velocity and acceleration at both ends)",
+)
+END_ORIENTATION = F(None, "the orientation reached at the segment's end (held if absent)")
 
 
 class Pause(Section):
@@ -597,12 +557,8 @@ class LineSegment(Section):
     type: Literal["line"] = "line"
     to: POINT = F(description="the end point of the straight line (m)")
     duration: POSITIVE = F(description="time taken by the line (s)")
-    law: LAW = F(
-        "quintic",
-        "the time law s(t) along the segment (quintic: zero velocity and acceleration at both "
-        "ends)",
-    )
-    orientation: ORIENTATION | None = F(None, "orientation reached at the end (held if absent)")
+    law: LAW = SEGMENT_LAW
+    orientation: ORIENTATION | None = END_ORIENTATION
 
 
 class ArcSegment(Section):
@@ -612,16 +568,11 @@ class ArcSegment(Section):
     from_: NUM = F(alias="from", description="the polar angle where the arc starts (rad)")
     to: NUM = F(description="the polar angle where the arc ends (rad; below 'from': clockwise)")
     duration: POSITIVE = F(description="time taken by the arc (s)")
-    law: LAW = F(
-        "quintic",
-        "the time law s(t) along the arc (quintic: zero velocity and acceleration at both ends)",
-    )
+    law: LAW = SEGMENT_LAW
     normal: Seq(Number(), 3, nullable=True).type = F(
         None, "the arc's plane normal (spatial arcs; null: z)"
     )
-    orientation: ORIENTATION | None = F(
-        None, "orientation reached at the end of the arc (held if absent)"
-    )
+    orientation: ORIENTATION | None = END_ORIENTATION
 
 
 SEGMENT = tagged("type", {"pause": Pause, "line": LineSegment, "arc": ArcSegment})
@@ -639,9 +590,7 @@ class Trajectory(Section):
     )
 
 
-# --------------------------------------------------------------------------------------------
-# Tasks
-# --------------------------------------------------------------------------------------------
+# -- Tasks -----------------------------------------------------------------------------------------
 
 SCALE = Number(min=0.0).type
 DIRECTION = choice("above", "below")
@@ -784,15 +733,14 @@ def task_leaf(field: TaskField | Leaf) -> Leaf:
     """The leaf of a task parameter declared as plain data (a :class:`Leaf` is used as is)."""
     if isinstance(field, Leaf):
         return field
-    bounds = {k: getattr(field, k) for k in ("min", "max", "exclusive_min")}
-    number = Number(**{k: v for k, v in bounds.items() if v is not None})
+    bounds = {k: v for k in ("min", "max", "exclusive_min") if (v := getattr(field, k)) is not None}
+    number, null = Number(**bounds), dict[str, Any](nullable=field.nullable)
     lengths: dict[str, Any] = {"min_len": field.min_len or 0, "max_len": field.max_len}
-    null: dict[str, Any] = {"nullable": field.nullable}
     kinds: dict[str, Callable[[], Leaf]] = {
         "string": lambda: Text(**null),
         "name": lambda: Text(min_len=1, **null),
         "names": lambda: Seq(Text(min_len=1), **lengths, **null),
-        "number": lambda: Number(**{k: v for k, v in bounds.items() if v is not None}, **null),
+        "number": lambda: Number(**bounds, **null),
         "numbers": lambda: Seq(number, **lengths, **null),
         "number-or-numbers": lambda: AnyOf(number, Seq(number, **lengths), **null),
         "number-map": lambda: NameMap(number, **null),
@@ -819,9 +767,7 @@ class Level(Section):
     tasks: Any  # the task union, set by _follow_registry
 
 
-# --------------------------------------------------------------------------------------------
-# Resolution, simulation, outputs
-# --------------------------------------------------------------------------------------------
+# -- Resolution, simulation, outputs ---------------------------------------------------------------
 
 _FALLBACK = (
     "resolutions tried in turn when the main one fails: HQP backend names or clik-pinv / "
@@ -950,7 +896,20 @@ class Outputs(Section):
     )
 
 
+def _required_without_include(schema: dict[str, Any]) -> None:
+    """A file with ``include`` gets keys from the file it includes: the required keys apply to a
+    file without one (JSON Schema ``anyOf``)."""
+    schema["anyOf"] = [{"required": ["include"]}, {"required": schema.pop("required")}]
+
+
 class Config(Section):
+    model_config = ConfigDict(json_schema_extra=_required_without_include)
+    include: NAME = Field(
+        None,
+        exclude=True,
+        description="a file (relative to this one) whose top-level keys are read in at this place "
+        "(it may include another in turn); a key given in both files is an error",
+    )
     name: NAME = F(
         description="the experiment's name: the run folder runs/<name> and the figures' titles"
     )
@@ -979,9 +938,7 @@ class Config(Section):
     outputs: Outputs = F(Outputs, "what a run writes besides the time series and metrics")
 
 
-# --------------------------------------------------------------------------------------------
-# Following the task registry
-# --------------------------------------------------------------------------------------------
+# -- Following the task registry -------------------------------------------------------------------
 
 
 TASK: Any = None
