@@ -463,3 +463,88 @@ def test_allegro_closed_loop_equals_the_python_path() -> None:
         q1 = q1 + dt * a.velocity
         q2 = q2 + dt * b.velocity
     np.testing.assert_allclose(q1, q2, rtol=0, atol=1e-10)
+
+
+def test_change_detection_by_generation_counters() -> None:
+    """The rebuild check is one integer comparison while no watched attribute is assigned; an
+    assignment anywhere makes the step compare its watched attributes by identity, so an
+    assignment on another stack's task or of the same object builds nothing again, and a
+    replaced attribute does. Every attribute the step watches is one the counters follow."""
+    from dexik.solvers import freehand_compiled as fc
+    from dexik.tasks import task as task_module
+
+    model = _spatial_finger()
+    pos = FramePositionTask("tip", [0.1, 0.0, 0.6], gain=5.0)
+    ori = FrameOrientationTask("tip", np.eye(3), gain=1.0)
+    lim = JointLimitTask("j1", mode="bound", lower=-0.1, upper=0.1, gamma=0.5)
+    rate = RateBoundsTask(limit=2.0)
+    posture = PostureTask(["j0"], gain=1.0)
+    levels: list[list[Task]] = [[lim, rate], [pos], [ori], [posture]]
+    ctrl = dexik.Controller(model, levels, HqpSolver(), engine="compiled")
+    python = dexik.Controller(model, levels, HqpSolver(), engine="python")
+    x = np.array([0.1, 0.05, -0.3, 0.1])
+    ctrl.step(x, 0.0, 0.01)
+    step = ctrl._fused
+    assert isinstance(step, CompiledFreeHandStep)
+    for task in (pos, ori, lim, rate, posture):
+        assert set(fc._watched_names(task)) <= task_module.BUILD_ATTRIBUTES
+        assert fc._target_name(task) in task_module.TARGET_ATTRIBUTES
+    assert not step.changed()
+    other = PostureTask(["j0"], gain=1.0)  # its construction assigns watched names too
+    before = task_module.BUILD_GENERATION[0]
+    other.weight = 2.0  # a task of no stack of this controller
+    pos.gain = pos.gain  # the same object again
+    assert task_module.BUILD_GENERATION[0] == before + 2
+    assert not step.changed()
+    ctrl.step(x, 0.0, 0.01)
+    assert ctrl._fused is step
+    for change in (
+        lambda: setattr(lim, "lower", -0.05),
+        lambda: setattr(posture, "gain", dexik.Constant(3.0)),
+        lambda: setattr(ori, "weight", 2.0),
+        lambda: rate.bind(model),  # new bound arrays
+    ):
+        change()
+        assert ctrl._fused is not None and ctrl._fused.changed()
+        got = ctrl.step(x, 0.0, 0.01).result
+        assert ctrl._fused is not step and got.info["engine"] == "compiled-step"
+        step = ctrl._fused
+        assert not step.changed()
+        _compare(got, python.step(x, 0.0, 0.01).result)
+    # targets: read at the next step without a rebuild, also after an unrelated assignment
+    ori.set_target(rot_z(0.2))
+    other.set_target(0.3)
+    got = ctrl.step(x, 0.0, 0.01).result
+    assert ctrl._fused is step
+    _compare(got, python.step(x, 0.0, 0.01).result)
+
+
+def test_lazy_result_equals_its_plain_copy() -> None:
+    """A step's levels and info are built on first access from the core's buffers; a pickle or
+    a deepcopy is a plain StepResult with the same contents."""
+    import copy
+    import pickle
+
+    from dexik.solvers.freehand_compiled import FreeHandStepResult
+    from dexik.solvers.result import StepResult
+
+    model = _spatial_finger()
+    levels: list[list[Task]] = [
+        model_limit_tasks(model, [], velocity=True),
+        [FramePositionTask("tip", [0.3, 0.2, 0.5], gain=50.0)],
+        [PostureTask(["j0", "j1"], gain=1.0)],
+    ]
+    step = CompiledFreeHandStep(model, levels, HqpSolver(), ["limits", "tip", "posture"])
+    got = step.step(np.array([0.1, 0.05, -0.3, 0.1]), 0.01)
+    assert isinstance(got, FreeHandStepResult)
+    assert "_levels" not in got.__dict__ and "_info" not in got.__dict__
+    ref = dexik.Controller(model, levels, HqpSolver(), level_names=["limits", "tip", "posture"])
+    _compare(got, ref.step(np.array([0.1, 0.05, -0.3, 0.1]), 0.0, 0.01).result)
+    assert got.info["engine"] == "compiled-step" and len(got.info["ranks"]) == 3
+    for clone in (pickle.loads(pickle.dumps(got)), copy.deepcopy(got)):
+        assert type(clone) is StepResult
+        np.testing.assert_array_equal(clone.velocity, got.velocity)
+        assert clone.levels == got.levels and clone.info == got.info
+        assert clone.status == got.status and clone.solve_time == got.solve_time
+    got.levels = []
+    assert got.levels == []

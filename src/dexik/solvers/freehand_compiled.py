@@ -29,7 +29,12 @@ backend without damping. The gains, weights, modes and bounds are read when the 
 the targets (``set_target``) are read at every step; :meth:`CompiledFreeHandStep.changed` says
 when another watched attribute (gain, weight, mode, bounds, gamma, frame, the bound selection or
 rate limits) was replaced, and :class:`~dexik.simulate.Controller` then builds the step again
-(as it does the fused planar step of :mod:`dexik.solvers.fused`). A step whose rows are not finite or whose
+(as it does the fused planar step of :mod:`dexik.solvers.fused`). Both checks cost one integer
+comparison per step while nothing was assigned: every assignment of a watched attribute (or a
+target) on any task bumps a generation counter (:data:`dexik.tasks.task.BUILD_ATTRIBUTES`,
+:data:`~dexik.tasks.task.TARGET_ATTRIBUTES`), and only a new generation makes the step compare
+its watched attributes by identity. The :class:`StepResult` of a step builds its ``levels`` and
+``info`` from the core's output buffers on first access. A step whose rows are not finite or whose
 cascade the core cannot certify returns None: the caller runs the Python path, which raises the
 error naming the task or solves the step by the Python cascade.
 """
@@ -44,7 +49,7 @@ from typing import Any
 
 import numpy as np
 
-from dexik._types import FloatArray
+from dexik._types import FloatArray, IntArray
 from dexik.kinematics.chain import Hand
 from dexik.kinematics.free_hand import FreeHandModel
 from dexik.kinematics.spatial_compiled import available as _tree_available
@@ -57,14 +62,19 @@ from dexik.tasks.frame import FrameOrientationTask, FramePositionTask
 from dexik.tasks.joint_limit import JointLimitTask
 from dexik.tasks.posture import PostureTask
 from dexik.tasks.rate_bounds import RateBoundsTask
-from dexik.tasks.task import FunctionTask, Task
+from dexik.tasks.task import (
+    BUILD_GENERATION,
+    TARGET_GENERATION,
+    FunctionTask,
+    Task,
+)
 
 try:
     from dexik import _core  # type: ignore[attr-defined]
 except ImportError:  # pragma: no cover - built by every install
     _core = None
 
-__all__ = ["CompiledFreeHandStep", "unsupported_reason"]
+__all__ = ["CompiledFreeHandStep", "FreeHandStepResult", "unsupported_reason"]
 
 _KIND = {FramePositionTask: 0, FrameOrientationTask: 1, PostureTask: 2, JointLimitTask: 2}
 _STATUS = ("ok", "compromise", "relaxed")
@@ -106,13 +116,19 @@ def unsupported_reason(model: Any, levels: Sequence[Sequence[Task]], solver: Any
 
 
 def _watched_names(task: Task) -> tuple[str, ...]:
-    """The attributes of ``task`` the compiled step reads when it is built."""
+    """The attributes of ``task`` the compiled step reads when it is built (all in
+    :data:`~dexik.tasks.task.BUILD_ATTRIBUTES`: assigning one bumps the build generation)."""
     if isinstance(task, RateBoundsTask):
         return ("_bounds", "_lower")
     names = ("mode", "gain", "threshold", "weight", "lower", "upper", "gamma")
     if isinstance(task, (FramePositionTask, FrameOrientationTask)):
         return (*names, "frame")
     return (*names, "_idx" if isinstance(task, PostureTask) else "_index")
+
+
+def _target_name(task: Task) -> str:
+    """The attribute ``set_target`` replaces (in :data:`~dexik.tasks.task.TARGET_ATTRIBUTES`)."""
+    return "target" if isinstance(task, FrameOrientationTask) else "reference"
 
 
 def _reference_of(task: Task) -> Any:
@@ -173,7 +189,7 @@ class CompiledFreeHandStep:
                 if spec["kind"] == 3 or spec["bound"] or spec["gain"] > 0.0:
                     names.append(task.name)
                 if spec["kind"] != 3 and not spec["bound"]:
-                    attr = "target" if isinstance(task, FrameOrientationTask) else "reference"
+                    attr = _target_name(task)
                     self._watch.append((len(tasks), task, attr, getattr(task, attr)))
                 tasks.append(spec)
                 self._watched += [(task, a, getattr(task, a)) for a in _watched_names(task)]
@@ -206,6 +222,9 @@ class CompiledFreeHandStep:
         self._solver_name = preset.solver
         #: why the last step went to the Python path ("" when it did not)
         self.last_failure = ""
+        # the generations seen (after the binds above): equal counters mean nothing was assigned
+        self._build_seen = BUILD_GENERATION[0]
+        self._targets_seen = TARGET_GENERATION[0]
 
     def __reduce__(self) -> tuple[Any, ...]:
         """Pickle and deepcopy rebuild the core object from the model, the tasks and the solver
@@ -263,17 +282,26 @@ class CompiledFreeHandStep:
 
     def changed(self) -> bool:
         """Whether a watched task attribute (all but the targets) was replaced since the step
-        was built (build it again)."""
+        was built (build it again). One integer comparison while no task attribute of
+        :data:`~dexik.tasks.task.BUILD_ATTRIBUTES` was assigned anywhere; after an assignment,
+        the watched attributes compared by identity (an assignment on another stack's tasks, or
+        of the same object, is no change)."""
+        generation = BUILD_GENERATION[0]
+        if generation == self._build_seen:
+            return False
         watched = self._watched_columns
-        if watched is None:  # the three columns of _watched, once (the check runs every step)
+        if watched is None:  # the three columns of _watched, once
             objs, attrs, seen = zip(*self._watched, strict=True) if self._watched else ((), (), ())
             watched = self._watched_columns = (objs, attrs, seen)
         # one pass in C: map(getattr) over the watched objects, compared by identity
-        return not all(map(is_, map(getattr, watched[0], watched[1]), watched[2]))
+        if all(map(is_, map(getattr, watched[0], watched[1]), watched[2])):
+            self._build_seen = generation
+            return False
+        return True
 
-    def step(self, x: FloatArray, dt: float) -> StepResult | None:
-        """The :class:`StepResult` of the stack at ``x`` (None: take the Python path)."""
-        t_start = time.perf_counter()
+    def _read_targets(self) -> bool:
+        """Hand the core every target replaced since the last step (False: one it does not
+        take, :attr:`last_failure` says which)."""
         core = self._core
         watch = self._watch
         for j in range(len(watch)):
@@ -284,8 +312,18 @@ class CompiledFreeHandStep:
                     core.set_reference(i, _flat_reference(task))
                 except ValueError as exc:  # a target the compiled rows do not take
                     self.last_failure = f"task {task.name!r}: {exc}"
-                    return None
+                    return False
                 watch[j] = (i, task, attr, ref)
+        return True
+
+    def step(self, x: FloatArray, dt: float) -> StepResult | None:
+        """The :class:`StepResult` of the stack at ``x`` (None: take the Python path)."""
+        t_start = time.perf_counter()
+        generation = TARGET_GENERATION[0]
+        if generation != self._targets_seen:  # a target was assigned (on some task)
+            if not self._read_targets():
+                return None
+            self._targets_seen = generation
         x = np.ascontiguousarray(x, dtype=np.float64)
         if x.shape != (self.n,):
             self.last_failure = f"x has shape {x.shape}"
@@ -293,19 +331,26 @@ class CompiledFreeHandStep:
         out = np.empty(self._out_size)
         iout = np.empty(self._iout_size, dtype=np.int64)
         t_solve = time.perf_counter()
-        code = core.step(x, float(dt), out, iout)
-        solve_time = time.perf_counter() - t_solve
+        code = self._core.step(x, float(dt), out, iout)
+        t_end = time.perf_counter()
         if code:
-            self.last_failure = "non-finite rows" if code == 1 else str(core.reason)
+            self.last_failure = "non-finite rows" if code == 1 else str(self._core.reason)
             return None
+        if self.last_failure:
+            self.last_failure = ""
+        solve_time = t_end - t_solve
+        return FreeHandStepResult(
+            self, out, iout, max(t_end - t_start - solve_time, 0.0), solve_time
+        )
+
+    def _level_reports(self, out: FloatArray, iout: IntArray) -> list[LevelReport]:
+        """The per-level reports from the core's buffers (src/cpp/freehand_step.hpp): out holds
+        the velocity then per level (eq_res, viol); iout 4 counts, the ranks, per level the
+        (active, relaxed) row counts, then the rows."""
         n, L = self.n, self._n_levels
-        # out: the velocity, per level (eq_res, viol); iout: 4 counts, the ranks, per level the
-        # (active, relaxed) row counts, the rows (src/cpp/freehand_step.hpp)
         vals = out[n:].tolist()
         head = 4 + 3 * L
         ints = iout[:head].tolist()
-        qp_count, shortcuts, status = ints[0], ints[1], ints[3]
-        ranks = ints[4 : 4 + L]
         used = sum(ints[4 + L : head])
         ilist = iout[head : head + used].tolist() if used else []
         reports = []
@@ -326,24 +371,81 @@ class CompiledFreeHandStep:
                 )
             )
             pos += na + nr
-        self.last_failure = ""
-        total = time.perf_counter() - t_start
-        return StepResult(
-            out[:n],
-            reports,
-            _STATUS[status],
-            "hqp",
-            self._backend,
-            max(total - solve_time, 0.0),
-            solve_time,
-            [],
-            {
-                "solver": self._solver_name,
-                "ranks": ranks,
-                "qp_count": qp_count,
-                "polished": 0,
-                "unconstrained_steps": shortcuts,
-                "backend_time": solve_time,
-                "engine": "compiled-step",
-            },
+        return reports
+
+    def _info(self, iout: IntArray, solve_time: float) -> dict[str, object]:
+        L = self._n_levels
+        ints = iout[: 4 + L].tolist()
+        return {
+            "solver": self._solver_name,
+            "ranks": ints[4 : 4 + L],
+            "qp_count": ints[0],
+            "polished": 0,
+            "unconstrained_steps": ints[1],
+            "backend_time": solve_time,
+            "engine": "compiled-step",
+        }
+
+
+class FreeHandStepResult(StepResult):
+    """The :class:`StepResult` of a compiled free-hand step: ``velocity``, ``status`` and the
+    times at once, ``levels`` and ``info`` built from the core's buffers on first access (both
+    may be assigned, as on a plain result). Pickled and copied as a plain :class:`StepResult`."""
+
+    def __init__(
+        self,
+        step: CompiledFreeHandStep,
+        out: FloatArray,
+        iout: IntArray,
+        build_time: float,
+        solve_time: float,
+    ) -> None:
+        d = self.__dict__
+        d["velocity"] = out[: step.n]
+        d["status"] = _STATUS[int(iout[3])]
+        d["method"] = "hqp"
+        d["backend"] = step._backend
+        d["build_time"] = build_time
+        d["solve_time"] = solve_time
+        d["fallbacks"] = []
+        d["_source"] = (step, out, iout)
+
+    @property
+    def levels(self) -> list[LevelReport]:
+        cached = self.__dict__.get("_levels")
+        if cached is None:
+            step, out, iout = self.__dict__["_source"]
+            cached = self.__dict__["_levels"] = step._level_reports(out, iout)
+        return cached
+
+    @levels.setter
+    def levels(self, value: list[LevelReport]) -> None:
+        self.__dict__["_levels"] = value
+
+    @property
+    def info(self) -> dict[str, object]:
+        cached = self.__dict__.get("_info")
+        if cached is None:
+            step, _, iout = self.__dict__["_source"]
+            cached = self.__dict__["_info"] = step._info(iout, self.solve_time)
+        return cached
+
+    @info.setter
+    def info(self, value: dict[str, object]) -> None:
+        self.__dict__["_info"] = value
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        return (
+            StepResult,
+            (
+                self.velocity,
+                self.levels,
+                self.status,
+                self.method,
+                self.backend,
+                self.build_time,
+                self.solve_time,
+                self.fallbacks,
+                self.info,
+            ),
         )

@@ -53,10 +53,59 @@ class TaskContext:
         return self.state.x
 
 
+#: Attributes a compiled step reads once, when it is built (gain, weight, mode, bounds, frame,
+#: the variables bound): assigning (or deleting) one on any task bumps ``BUILD_GENERATION[0]``,
+#: and a compiled step built at another generation is built again
+#: (:meth:`dexik.solvers.freehand_compiled.CompiledFreeHandStep.changed`). One counter for all
+#: tasks: a compiled step checks one integer per step instead of every watched attribute.
+BUILD_ATTRIBUTES = frozenset(
+    {
+        "mode",
+        "gain",
+        "threshold",
+        "weight",
+        "lower",
+        "upper",
+        "gamma",
+        "frame",
+        "_idx",
+        "_index",
+        "_bounds",
+        "_lower",
+    }
+)
+#: The targets a compiled step reads at every step (``set_target``): assigning one bumps
+#: ``TARGET_GENERATION[0]``.
+TARGET_ATTRIBUTES = frozenset({"reference", "target"})
+BUILD_GENERATION = [0]
+TARGET_GENERATION = [0]
+_COUNTERS = {
+    **{name: BUILD_GENERATION for name in BUILD_ATTRIBUTES},
+    **{name: TARGET_GENERATION for name in TARGET_ATTRIBUTES},
+}
+
+
 class Task(ABC):
-    """Base of every task: a name and ``rows(ctx)``; ``reset()`` clears per-run state."""
+    """Base of every task: a name and ``rows(ctx)``; ``reset()`` clears per-run state.
+
+    Assigning an attribute of :data:`BUILD_ATTRIBUTES` or :data:`TARGET_ATTRIBUTES` bumps its
+    generation counter (the compiled steps' change detection; an in-place change of an array
+    attribute is not an assignment and is not seen, as with the identity checks before).
+    """
 
     name: str
+
+    def __setattr__(self, name: str, value: object) -> None:
+        object.__setattr__(self, name, value)
+        counter = _COUNTERS.get(name)
+        if counter is not None:
+            counter[0] += 1
+
+    def __delattr__(self, name: str) -> None:
+        object.__delattr__(self, name)
+        counter = _COUNTERS.get(name)
+        if counter is not None:
+            counter[0] += 1
 
     @abstractmethod
     def rows(self, ctx: TaskContext) -> TaskRows:
