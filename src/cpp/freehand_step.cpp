@@ -6,6 +6,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <chrono>
 #include <limits>
 
 namespace dexik {
@@ -64,6 +65,317 @@ void rotation_log(const double* R, double* w) {
     w[2] = f * v2;
 }
 
+// ---------------------------------------------------------------------------------------------
+// The cascade's shortcut pass (FhFast). hqp_cascade (cascade.cpp) on a step where no level needs
+// a QP: damping 0 with the Householder levels, every level's equality rows factored by the
+// Householder path (A_k Z of full rank with margin), every unconstrained step within the level's
+// own and the frozen inequality rows, no pinned row (l == u). Its answer is then the sequence of
+// the levels' unconstrained steps, which this pass computes with the same operations in the same
+// order (the same answer to the last bit; tests/solvers/test_freehand_compiled.py holds it to
+// that) on buffers kept between steps, and certifies as hqp_cascade does (held rows keep their
+// values, frozen rows stay in their bands). Any other step (a QP, a rank-deficient level, a
+// pinned row, a non-finite or uncertified answer) returns false: fh_step then runs hqp_cascade
+// from the start.
+
+bool FhFast::factor(const double* M, int m_, int r_, double thr, double fro_a) {
+    m = m_;
+    r = r_;
+    wide = m <= r;
+    k = wide ? m : r;
+    len = wide ? r : m;
+    // F: the k vectors factored, as rows (the rows of M when wide, its columns otherwise)
+    F.assign(static_cast<std::size_t>(k) * len, 0.0);
+    for (int i = 0; i < m; ++i)
+        for (int j = 0; j < r; ++j) {
+            const double a = M[static_cast<std::size_t>(i) * r + j];
+            if (wide)
+                F[static_cast<std::size_t>(i) * len + j] = a;
+            else
+                F[static_cast<std::size_t>(j) * len + i] = a;
+        }
+    V.assign(static_cast<std::size_t>(k) * len, 0.0);
+    for (int j = 0; j < k; ++j) {
+        double* fj = F.data() + static_cast<std::size_t>(j) * len;
+        double nrm = 0.0;
+        for (int i = j; i < len; ++i) nrm += fj[i] * fj[i];
+        nrm = std::sqrt(nrm);
+        if (!(nrm > 0.0)) return false;
+        double* v = V.data() + static_cast<std::size_t>(j) * len;
+        const double alpha = fj[j] > 0 ? -nrm : nrm;
+        for (int i = j; i < len; ++i) v[i] = fj[i];
+        v[j] -= alpha;
+        const double vn = std::sqrt(dot(v + j, v + j, len - j));
+        for (int i = j; i < len; ++i) v[i] /= vn;
+        for (int col = j; col < k; ++col) {
+            double* fc = F.data() + static_cast<std::size_t>(col) * len;
+            const double s = 2.0 * dot(v + j, fc + j, len - j);
+            for (int i = j; i < len; ++i) fc[i] -= s * v[i];
+        }
+    }
+    // R^-1 by back substitution, each entry's sum in HhLevel's order; the rows from the last
+    // up, the columns of a row independent of one another (HhLevel runs column by column: the
+    // same operations per entry, here without the serial dependency between entries)
+    Rinv.assign(static_cast<std::size_t>(k) * k, 0.0);
+    for (int i = k - 1; i >= 0; --i) {
+        const double d = F[static_cast<std::size_t>(i) * len + i];
+        double* ri = Rinv.data() + static_cast<std::size_t>(i) * k;
+        for (int col = i; col < k; ++col) {
+            double s = i == col ? 1.0 : 0.0;
+            for (int t = i + 1; t <= col; ++t)
+                s -= F[static_cast<std::size_t>(t) * len + i] * Rinv[static_cast<std::size_t>(t) * k + col];
+            ri[col] = s / d;
+        }
+    }
+    double sq = 0.0;  // ||R^-1||_F^2 summed in HhLevel's order (columns, each from the diagonal up)
+    for (int col = 0; col < k; ++col)
+        for (int i = col; i >= 0; --i) {
+            const double e_ = Rinv[static_cast<std::size_t>(i) * k + col];
+            sq += e_ * e_;
+        }
+    if (!(std::isfinite(sq) && sq > 0.0)) return false;
+    const double lower = 1.0 / std::sqrt(sq);
+    return lower > thr && lower > 1e-5 * fro_a;
+}
+
+void FhFast::reflect(int j, double* v_) const {
+    const double* v = V.data() + static_cast<std::size_t>(j) * len;
+    const double s = 2.0 * dot(v + j, v_ + j, len - j);
+    if (s != 0.0)
+        for (int i = j; i < len; ++i) v_[i] -= s * v[i];
+}
+
+namespace {
+
+// C (ar x bc) = A (ar x ac) B (ac x bc), row-major, as dense.cpp's matmul (zero entries skipped)
+void matmul_into(const double* A, int ar, int ac, const double* B, int bc, std::vector<double>& C) {
+    C.assign(static_cast<std::size_t>(ar) * bc, 0.0);
+    for (int i = 0; i < ar; ++i) {
+        double* c = C.data() + static_cast<std::size_t>(i) * bc;
+        const double* a = A + static_cast<std::size_t>(i) * ac;
+        for (int k = 0; k < ac; ++k) {
+            const double aik = a[k];
+            if (aik == 0.0) continue;
+            const double* b = B + static_cast<std::size_t>(k) * bc;
+            for (int j = 0; j < bc; ++j) c[j] += aik * b[j];
+        }
+    }
+}
+
+// ||A||_F (dense.cpp's fro summed row by row in four partial sums: the same to rounding; it
+// only scales the rank threshold and the margin of the Householder path)
+double fro_of(const Mat& A) {
+    double s = 0.0;
+    for (int i = 0; i < A.rows; ++i) s += dot(A.row(i), A.row(i), A.cols);
+    return std::sqrt(s);
+}
+
+// ||a||_1 in four partial sums (the certificate's slack)
+double l1_of(const double* a, int n) {
+    double s0 = 0.0, s1 = 0.0, s2 = 0.0, s3 = 0.0;
+    int j = 0;
+    for (; j + 4 <= n; j += 4) {
+        s0 += std::fabs(a[j]);
+        s1 += std::fabs(a[j + 1]);
+        s2 += std::fabs(a[j + 2]);
+        s3 += std::fabs(a[j + 3]);
+    }
+    for (; j < n; ++j) s0 += std::fabs(a[j]);
+    return (s0 + s1) + (s2 + s3);
+}
+
+}  // namespace
+
+bool fh_fast_cascade(const std::vector<LevelData>& levels, int n, const CascadeOptions& opt,
+                     FhFast& f, CascadeResult& res) {
+    if (!opt.householder_levels || opt.damping != 0.0 || !opt.unconstrained_first) return false;
+    std::vector<double>& x = f.x;
+    std::vector<double>& Z = f.Z;
+    x.assign(n, 0.0);
+    Z.assign(static_cast<std::size_t>(n) * n, 0.0);
+    for (int i = 0; i < n; ++i) Z[static_cast<std::size_t>(i) * n + i] = 1.0;
+    f.zcols = n;
+    f.z_eye = true;
+    f.fr_row.clear();
+    f.fr_unit.clear();
+    f.fr_lo.clear();
+    f.fr_hi.clear();
+    f.fr_beta.clear();
+    f.held_row.clear();
+    f.held_val.clear();
+    res.ranks.clear();
+    res.qp_count = res.shortcuts = res.qp_iterations = 0;
+    res.reason.clear();
+    auto gdot = [&](int i, const double* v) {
+        const int j = f.fr_unit[i];
+        return j >= 0 ? f.fr_row[i][j] * v[j] : dot(f.fr_row[i], v, n);
+    };
+    auto freeze = [&](const double* c, double l, double u) {
+        int nz = 0, last = -1;
+        for (int j = 0; j < n; ++j)
+            if (c[j] != 0.0) {
+                ++nz;
+                last = j;
+            }
+        f.fr_row.push_back(c);
+        f.fr_unit.push_back(nz == 1 ? last : -1);
+        const double cx = gdot(static_cast<int>(f.fr_row.size()) - 1, x.data());
+        const double w_lo = std::max(0.0, l - cx), w_hi = std::max(0.0, cx - u);
+        const double b = opt.band * (1.0 + std::fabs(cx));
+        f.fr_lo.push_back(l - w_lo - b);
+        f.fr_hi.push_back(u + w_hi + b);
+        f.fr_beta.push_back(b);
+    };
+    // whether x + step meets the frozen rows and the level's own (lev may be null)
+    auto feasible = [&](const std::vector<double>& step, const LevelData* lev) {
+        const int mf = static_cast<int>(f.fr_row.size());
+        for (int i = 0; i < mf; ++i) {
+            const double gx = gdot(i, x.data());
+            const double lo = std::min(f.fr_lo[i] - gx, -f.fr_beta[i]);
+            const double hi = std::max(f.fr_hi[i] - gx, f.fr_beta[i]);
+            const double gs = gdot(i, step.data());
+            if (!(lo <= gs && gs <= hi)) return false;
+        }
+        if (lev != nullptr && lev->C.rows) {
+            f.xn.resize(n);
+            for (int j = 0; j < n; ++j) f.xn[j] = x[j] + step[j];
+            for (int i = 0; i < lev->C.rows; ++i) {
+                const double cx = dot(lev->C.row(i), f.xn.data(), n);
+                if (!(lev->l[i] <= cx && cx <= lev->u[i])) return false;
+            }
+        }
+        return true;
+    };
+    std::vector<double>& step = f.step;
+    for (std::size_t k = 0; k < levels.size(); ++k) {
+        const LevelData& lev = levels[k];
+        const int r = f.zcols;
+        const int me = lev.A.rows, mi = lev.C.rows;
+        if (r == 0) {
+            res.ranks.push_back(0);
+            for (int i = 0; i < mi; ++i) freeze(lev.C.row(i), lev.l[i], lev.u[i]);
+            continue;
+        }
+        int rho = 0;
+        if (me) {
+            const double fa = fro_of(lev.A);
+            const double* M = lev.A.a.data();
+            if (!f.z_eye) {
+                matmul_into(lev.A.a.data(), me, n, Z.data(), r, f.M);
+                M = f.M.data();
+            }
+            if (!f.factor(M, me, r, std::max(opt.rank_tol * fa, 1e-300), fa)) return false;
+            f.resid.resize(me);
+            for (int i = 0; i < me; ++i) f.resid[i] = lev.b[i] - dot(lev.A.row(i), x.data(), n);
+            // c: the residual (wide), else (Q^T resid)[:r]
+            f.c.assign(f.resid.begin(), f.resid.end());
+            if (!f.wide) {
+                for (int j = 0; j < f.k; ++j) f.reflect(j, f.c.data());
+                f.c.resize(r);
+            }
+            rho = f.k;
+        }
+        res.ranks.push_back(rho);
+        if (rho == 0 && mi == 0) continue;
+        step.assign(n, 0.0);
+        if (me) {
+            // u = W [c; 0]
+            std::vector<double>& u = f.u;
+            u.assign(r, 0.0);
+            const int kk = f.k;
+            if (!f.wide) {
+                for (int i = 0; i < kk; ++i)
+                    u[i] = dot(f.Rinv.data() + static_cast<std::size_t>(i) * kk + i, f.c.data() + i, kk - i);
+            } else {
+                for (int i = 0; i < kk; ++i) {
+                    double s = 0.0;
+                    for (int t = 0; t <= i; ++t) s += f.Rinv[static_cast<std::size_t>(t) * kk + i] * f.c[t];
+                    u[i] = s;
+                }
+                for (int j = kk - 1; j >= 0; --j) f.reflect(j, u.data());
+            }
+            if (f.z_eye)
+                std::copy(u.begin(), u.end(), step.begin());
+            else
+                for (int i = 0; i < n; ++i) step[i] = dot(Z.data() + static_cast<std::size_t>(i) * r, u.data(), r);
+        }
+        const bool any_frozen = !f.fr_row.empty();
+        if (mi == 0 && !any_frozen) {
+            for (int i = 0; i < n; ++i) x[i] += step[i];
+        } else if (feasible(step, &lev)) {
+            for (int i = 0; i < n; ++i) x[i] += step[i];
+            ++res.shortcuts;
+        } else {
+            return false;  // the level needs its QP
+        }
+        if (me) {
+            // Z <- Z Q_2 (Q_2: r x q, the null-space basis of A_k Z; q = 0 when tall)
+            const int q = f.wide ? r - f.m : 0;
+            std::vector<double>& N = f.N;
+            N.assign(static_cast<std::size_t>(r) * q, 0.0);
+            f.e.resize(r);
+            for (int cc = 0; cc < q; ++cc) {
+                std::fill(f.e.begin(), f.e.end(), 0.0);
+                f.e[f.m + cc] = 1.0;
+                for (int j = f.k - 1; j >= 0; --j) f.reflect(j, f.e.data());
+                for (int i = 0; i < r; ++i) N[static_cast<std::size_t>(i) * q + cc] = f.e[i];
+            }
+            if (f.z_eye) {
+                Z.swap(N);
+            } else {
+                matmul_into(Z.data(), n, r, N.data(), q, f.Znew);
+                Z.swap(f.Znew);
+            }
+            f.zcols = q;
+            f.z_eye = false;
+        }
+        for (int i = 0; i < me; ++i) {
+            f.held_row.push_back(lev.A.row(i));
+            f.held_val.push_back(dot(lev.A.row(i), x.data(), n));
+        }
+        for (int i = 0; i < mi; ++i)
+            if (lev.l[i] == lev.u[i] && std::isfinite(lev.l[i])) return false;  // a pinned row
+        for (int i = 0; i < mi; ++i) freeze(lev.C.row(i), lev.l[i], lev.u[i]);
+    }
+    if (opt.min_norm && f.zcols) {
+        const int r = f.zcols;
+        std::vector<double>& ztx = f.ztx;
+        ztx.assign(r, 0.0);
+        for (int j = 0; j < r; ++j)
+            for (int i = 0; i < n; ++i) ztx[j] += Z[static_cast<std::size_t>(i) * r + j] * x[i];
+        step.assign(n, 0.0);
+        for (int i = 0; i < n; ++i) step[i] = -dot(Z.data() + static_cast<std::size_t>(i) * r, ztx.data(), r);
+        if (f.fr_row.empty()) {
+            for (int i = 0; i < n; ++i) x[i] += step[i];
+        } else if (feasible(step, nullptr)) {
+            for (int i = 0; i < n; ++i) x[i] += step[i];
+            ++res.shortcuts;
+        } else {
+            return false;
+        }
+    }
+    for (double v : x)
+        if (!std::isfinite(v)) return false;
+    // the certificate of hqp_cascade
+    double xmax = 0.0;
+    for (double v : x) xmax = std::max(xmax, std::fabs(v));
+    auto l1 = [n](const double* a) { return l1_of(a, n); };
+    for (std::size_t i = 0; i < f.held_row.size(); ++i) {
+        const double ax = dot(f.held_row[i], x.data(), n);
+        const double slack = opt.tolerance * (1.0 + std::fabs(f.held_val[i]) + l1(f.held_row[i]) * xmax);
+        if (!(std::fabs(ax - f.held_val[i]) <= slack)) return false;
+    }
+    for (std::size_t i = 0; i < f.fr_row.size(); ++i) {
+        const double gx = gdot(static_cast<int>(i), x.data());
+        const int j = f.fr_unit[i];  // one nonzero: its magnitude is the sum
+        const double norm1 = j >= 0 ? std::fabs(f.fr_row[i][j]) : l1(f.fr_row[i]);
+        const double slack = opt.tolerance * (1.0 + norm1 * xmax);
+        if (!(gx >= f.fr_lo[i] - slack && gx <= f.fr_hi[i] + slack)) return false;
+    }
+    res.x.assign(x.begin(), x.end());
+    res.ok = true;
+    return true;
+}
+
 std::size_t fh_out_size(const FhStepConsts& c) {
     return static_cast<std::size_t>(c.n) + 2 * c.levels.size();
 }
@@ -82,6 +394,7 @@ int fh_step(const FhStepConsts& c, const double* x, double dt, FhScratch& scratc
     const int n = c.n;
     const int L = static_cast<int>(c.levels.size());
     const int nfr = c.has_tree ? c.tree.n_frames : 0;
+    const auto t_start = std::chrono::steady_clock::now();
     if (c.has_tree) spatial_forward(c.tree, x, state);
     std::vector<double>& Jf = scratch.Jf;
     Jf.resize(static_cast<std::size_t>(nfr) * 6 * n);
@@ -224,10 +537,16 @@ int fh_step(const FhStepConsts& c, const double* x, double dt, FhScratch& scratc
         }
     }
     if (!finite) return 1;
-    CascadeResult res = hqp_cascade(work, n, c.opt);
-    if (!res.ok) {
-        reason = res.reason;
-        return 2;
+    const auto t_rows = std::chrono::steady_clock::now();
+    scratch.build_seconds = std::chrono::duration<double>(t_rows - t_start).count();
+    CascadeResult& res = scratch.res;
+    scratch.last_fast = scratch.use_fast && fh_fast_cascade(work, n, c.opt, scratch.fast, res);
+    if (!scratch.last_fast) {
+        res = hqp_cascade(work, n, c.opt);
+        if (!res.ok) {
+            reason = res.reason;
+            return 2;
+        }
     }
     const double tol = c.tolerance;
     std::copy(res.x.begin(), res.x.end(), out);
@@ -285,6 +604,8 @@ int fh_step(const FhStepConsts& c, const double* x, double dt, FhScratch& scratc
     counts[1] = res.shortcuts;
     counts[2] = res.qp_iterations;
     counts[3] = hard ? 2 : (unmet ? 1 : 0);
+    scratch.solve_seconds =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - t_rows).count();
     return 0;
 }
 

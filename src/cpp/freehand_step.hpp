@@ -41,6 +41,28 @@ struct FhStepConsts {
     double tolerance = 1e-8;  // of the reports (the backend preset's)
 };
 
+// The cascade's shortcut pass of fh_step (freehand_step.cpp): hqp_cascade's answer on a step
+// where no level needs a QP, with the same operations, on buffers kept between calls.
+struct FhFast {
+    // one level's Householder factors (cascade.cpp's HhLevel on flat row-major buffers)
+    bool wide = true;
+    int m = 0, r = 0, k = 0, len = 0;
+    std::vector<double> F, V, Rinv;
+    bool factor(const double* M, int m, int r, double thr, double fro_a);
+    void reflect(int j, double* e) const;
+    // the pass: x, the null-space basis Z (n x zcols), work vectors
+    std::vector<double> x, Z, Znew, M, resid, c, u, step, xn, ztx, N, e;
+    int zcols = 0;
+    bool z_eye = true;
+    // frozen inequality rows (pointers into the levels' C), their one nonzero column or -1
+    std::vector<const double*> fr_row;
+    std::vector<int> fr_unit;
+    std::vector<double> fr_lo, fr_hi, fr_beta;
+    // rows held by the solved levels and their values
+    std::vector<const double*> held_row;
+    std::vector<double> held_val;
+};
+
 // Buffers of fh_step kept between calls (no allocation once they have grown).
 struct FhScratch {
     std::vector<LevelData> work;
@@ -49,7 +71,20 @@ struct FhScratch {
     std::vector<char> have;
     std::vector<std::vector<int>> in_idx, in_pos, eq_pos;
     std::vector<int> relaxed, active;
+    FhFast fast;
+    CascadeResult res;
+    bool use_fast = true;  // false: every step by hqp_cascade (the tests' reference)
+    bool last_fast = false;  // whether the last step's cascade was the shortcut pass
+    // the last step's times (s): kinematics and rows; the cascade and the reports
+    double build_seconds = 0.0, solve_seconds = 0.0;
 };
+
+// hqp_cascade's answer on a step where no level needs a QP (every level factored by the
+// Householder path, every unconstrained step feasible, no pinned row), computed with the same
+// operations on f's buffers and certified as hqp_cascade certifies; false on any other step
+// (then res is unspecified and the caller runs hqp_cascade).
+bool fh_fast_cascade(const std::vector<LevelData>& levels, int n, const CascadeOptions& opt,
+                     FhFast& f, CascadeResult& res);
 
 // Sizes of the output buffers of fh_step.
 std::size_t fh_out_size(const FhStepConsts& c);

@@ -155,7 +155,8 @@ struct PyFreeHandStep {
     dexik::FhStepConsts c;
     dexik::FhScratch scratch;
     std::string reason;
-    std::size_t out_size = 0, iout_size = 0;
+    std::size_t out_size = 0, iout_size = 0, buffer_size = 0;
+    std::vector<std::int64_t> ibuf;  // fh_step's integer output, copied into step_into's buffer
 
     explicit PyFreeHandStep(nb::dict d) {
         c.n = nb::cast<int>(d["n"]);
@@ -232,6 +233,8 @@ struct PyFreeHandStep {
         c.tolerance = c.opt.tolerance;
         out_size = dexik::fh_out_size(c);
         iout_size = dexik::fh_iout_size(c);
+        buffer_size = out_size + iout_size + 2;
+        ibuf.assign(iout_size, 0);
     }
 
     void set_reference(int t, const CVec& ref) {
@@ -261,6 +264,34 @@ struct PyFreeHandStep {
         }
         return code;
     }
+
+    // One step into one buffer of buffer_size doubles: fh_step's out, then its integer output
+    // (as doubles: exact, all far below 2^53), then the build and solve times. Returns the step
+    // status (0 ok, 1 compromise, 2 relaxed) when solved, 3 for a non-finite row, 4 when the
+    // cascade declined (see reason).
+    int step_into(const CVec& x, double dt, DOut buf) {
+        if (static_cast<int>(x.shape(0)) != c.n)
+            throw std::invalid_argument("x has " + std::to_string(x.shape(0)) + " entries, expected " +
+                                        std::to_string(c.n));
+        if (buf.shape(0) != buffer_size)
+            throw std::invalid_argument("output buffer has the wrong size");
+        int code;
+        {
+            nb::gil_scoped_release release;
+            double* out = buf.data();
+            code = dexik::fh_step(c, x.data(), dt, scratch, out, ibuf.data(), reason);
+            if (code == 0) {
+                double* io = out + out_size;
+                for (std::size_t i = 0; i < iout_size; ++i) io[i] = static_cast<double>(ibuf[i]);
+                io[iout_size] = scratch.build_seconds;
+                io[iout_size + 1] = scratch.solve_seconds;
+                code = static_cast<int>(ibuf[3]);
+            } else {
+                code += 2;
+            }
+        }
+        return code;
+    }
 };
 
 }  // namespace
@@ -280,6 +311,18 @@ void bind_spatial(nb::module_& m) {
         .def_ro("out_size", &PyFreeHandStep::out_size)
         .def_ro("iout_size", &PyFreeHandStep::iout_size)
         .def_ro("reason", &PyFreeHandStep::reason)
+        .def_ro("buffer_size", &PyFreeHandStep::buffer_size)
+        .def("step_into", &PyFreeHandStep::step_into, "x"_a, "dt"_a, "buffer"_a,
+             "One step at x into one buffer (out, the integer output, build and solve times): "
+             "the status 0-2 when solved, 3 a non-finite row, 4 declined (see reason)")
+        .def_prop_rw(
+            "shortcut_pass", [](const PyFreeHandStep& s) { return s.scratch.use_fast; },
+            [](PyFreeHandStep& s, bool on) { s.scratch.use_fast = on; },
+            "Whether a step without a QP takes the cascade's shortcut pass (False: every step "
+            "by the full cascade; the same answers)")
+        .def_prop_ro(
+            "last_shortcut", [](const PyFreeHandStep& s) { return s.scratch.last_fast; },
+            "Whether the last step's cascade was the shortcut pass")
         .def("set_reference", &PyFreeHandStep::set_reference, "task"_a, "ref"_a)
         .def("step", &PyFreeHandStep::step, "x"_a, "dt"_a, "out"_a, "iout"_a,
              "One step at x: 0 solved (out, iout filled), 1 a non-finite row, 2 declined "

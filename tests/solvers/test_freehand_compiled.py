@@ -548,3 +548,41 @@ def test_lazy_result_equals_its_plain_copy() -> None:
         assert clone.status == got.status and clone.solve_time == got.solve_time
     got.levels = []
     assert got.levels == []
+
+
+def test_shortcut_pass_equals_the_full_cascade() -> None:
+    """A step without a QP takes the cascade's shortcut pass (src/cpp/freehand_step.cpp), the
+    others the full cascade: on random stacks in short closed loops, the answers and reports with
+    the pass equal those of the full cascade alone (to rounding: the pass sums two norms that
+    only scale thresholds in another order)."""
+    rng = np.random.default_rng(77)
+    used = full = 0
+    for _ in range(150):
+        model = _random_model(rng)
+        x = rng.uniform(-1.0, 1.0, model.n_variables)
+        levels, names = _random_stack(rng, model, x)
+        step = CompiledFreeHandStep(model, levels, HqpSolver(), names)
+        core = step._core
+        for _ in range(3):
+            dt = float(rng.choice([1e-3, 1e-2, 0.05]))
+            core.shortcut_pass = False
+            ref = step.step(x, dt)
+            core.shortcut_pass = True
+            got = step.step(x, dt)
+            if ref is None:
+                assert got is None
+                break
+            assert got is not None
+            if core.last_shortcut:
+                used += 1
+                assert got.info["qp_count"] == 0
+            else:
+                full += 1
+            scale = max(1.0, float(np.abs(ref.velocity).max()))
+            np.testing.assert_allclose(got.velocity, ref.velocity, rtol=0, atol=1e-13 * scale)
+            assert got.status == ref.status and got.levels == ref.levels
+            assert {k: v for k, v in got.info.items() if k != "backend_time"} == {
+                k: v for k, v in ref.info.items() if k != "backend_time"
+            }
+            x = x + dt * got.velocity
+    assert used >= 50 and full >= 30, (used, full)

@@ -42,14 +42,13 @@ error naming the task or solves the step by the Python cascade.
 from __future__ import annotations
 
 import math
-import time
 from collections.abc import Sequence
 from operator import is_
 from typing import Any
 
 import numpy as np
 
-from dexik._types import FloatArray, IntArray
+from dexik._types import FloatArray
 from dexik.kinematics.chain import Hand
 from dexik.kinematics.free_hand import FreeHandModel
 from dexik.kinematics.spatial_compiled import available as _tree_available
@@ -216,7 +215,7 @@ class CompiledFreeHandStep:
             }
         )
         self._out_size = int(self._core.out_size)
-        self._iout_size = int(self._core.iout_size)
+        self._buffer_size = int(self._core.buffer_size)
         self._n_levels = len(levels)
         self._backend = solver.backend
         self._solver_name = preset.solver
@@ -318,41 +317,40 @@ class CompiledFreeHandStep:
 
     def step(self, x: FloatArray, dt: float) -> StepResult | None:
         """The :class:`StepResult` of the stack at ``x`` (None: take the Python path)."""
-        t_start = time.perf_counter()
         generation = TARGET_GENERATION[0]
         if generation != self._targets_seen:  # a target was assigned (on some task)
             if not self._read_targets():
                 return None
             self._targets_seen = generation
-        x = np.ascontiguousarray(x, dtype=np.float64)
-        if x.shape != (self.n,):
-            self.last_failure = f"x has shape {x.shape}"
-            return None
-        out = np.empty(self._out_size)
-        iout = np.empty(self._iout_size, dtype=np.int64)
-        t_solve = time.perf_counter()
-        code = self._core.step(x, float(dt), out, iout)
-        t_end = time.perf_counter()
-        if code:
-            self.last_failure = "non-finite rows" if code == 1 else str(self._core.reason)
+        # one buffer per step (the result's velocity is a view of it): the velocity, the level
+        # values, the integer output and the core's build and solve times
+        buf = np.empty(self._buffer_size)
+        try:
+            code = self._core.step_into(x, dt, buf)
+        except (TypeError, ValueError):  # not a float vector of n entries (nanobind's check)
+            x = np.ascontiguousarray(x, dtype=np.float64)
+            if x.shape != (self.n,):
+                self.last_failure = f"x has shape {x.shape}"
+                return None
+            code = self._core.step_into(x, float(dt), buf)
+        if code > 2:
+            self.last_failure = "non-finite rows" if code == 3 else str(self._core.reason)
             return None
         if self.last_failure:
             self.last_failure = ""
-        solve_time = t_end - t_solve
-        return FreeHandStepResult(
-            self, out, iout, max(t_end - t_start - solve_time, 0.0), solve_time
-        )
+        return FreeHandStepResult(self, buf, code)
 
-    def _level_reports(self, out: FloatArray, iout: IntArray) -> list[LevelReport]:
-        """The per-level reports from the core's buffers (src/cpp/freehand_step.hpp): out holds
-        the velocity then per level (eq_res, viol); iout 4 counts, the ranks, per level the
-        (active, relaxed) row counts, then the rows."""
+    def _level_reports(self, buf: FloatArray) -> list[LevelReport]:
+        """The per-level reports from the core's buffer (``FreeHandStep.step_into``,
+        src/cpp/freehand_step.hpp): the velocity, per level (eq_res, viol), then as numbers 4
+        counts, the ranks, per level the (active, relaxed) row counts, then the rows."""
         n, L = self.n, self._n_levels
-        vals = out[n:].tolist()
+        at = self._out_size
+        vals = buf[n:at].tolist()
         head = 4 + 3 * L
-        ints = iout[:head].tolist()
+        ints = [int(v) for v in buf[at : at + head].tolist()]
         used = sum(ints[4 + L : head])
-        ilist = iout[head : head + used].tolist() if used else []
+        ilist = [int(v) for v in buf[at + head : at + head + used].tolist()] if used else []
         reports = []
         pos = 0
         names, tasks = self.level_names, self._level_tasks
@@ -373,9 +371,10 @@ class CompiledFreeHandStep:
             pos += na + nr
         return reports
 
-    def _info(self, iout: IntArray, solve_time: float) -> dict[str, object]:
+    def _info(self, buf: FloatArray, solve_time: float) -> dict[str, object]:
         L = self._n_levels
-        ints = iout[: 4 + L].tolist()
+        at = self._out_size
+        ints = [int(v) for v in buf[at : at + 4 + L].tolist()]
         return {
             "solver": self._solver_name,
             "ranks": ints[4 : 4 + L],
@@ -389,33 +388,29 @@ class CompiledFreeHandStep:
 
 class FreeHandStepResult(StepResult):
     """The :class:`StepResult` of a compiled free-hand step: ``velocity``, ``status`` and the
-    times at once, ``levels`` and ``info`` built from the core's buffers on first access (both
-    may be assigned, as on a plain result). Pickled and copied as a plain :class:`StepResult`."""
+    times at once (``build_time``: the core's kinematics and task rows, ``solve_time``: its
+    cascade and reports), ``levels`` and ``info`` built from the core's buffer on first access
+    (both may be assigned, as on a plain result). Pickled and copied as a plain
+    :class:`StepResult`."""
 
-    def __init__(
-        self,
-        step: CompiledFreeHandStep,
-        out: FloatArray,
-        iout: IntArray,
-        build_time: float,
-        solve_time: float,
-    ) -> None:
+    def __init__(self, step: CompiledFreeHandStep, buf: FloatArray, status: int) -> None:
         d = self.__dict__
-        d["velocity"] = out[: step.n]
-        d["status"] = _STATUS[int(iout[3])]
+        d["velocity"] = buf[: step.n]
+        d["status"] = _STATUS[status]
         d["method"] = "hqp"
         d["backend"] = step._backend
-        d["build_time"] = build_time
-        d["solve_time"] = solve_time
+        times = buf[-2:].tolist()
+        d["build_time"] = times[0]
+        d["solve_time"] = times[1]
         d["fallbacks"] = []
-        d["_source"] = (step, out, iout)
+        d["_source"] = (step, buf)
 
     @property
     def levels(self) -> list[LevelReport]:
         cached = self.__dict__.get("_levels")
         if cached is None:
-            step, out, iout = self.__dict__["_source"]
-            cached = self.__dict__["_levels"] = step._level_reports(out, iout)
+            step, buf = self.__dict__["_source"]
+            cached = self.__dict__["_levels"] = step._level_reports(buf)
         return cached
 
     @levels.setter
@@ -426,8 +421,8 @@ class FreeHandStepResult(StepResult):
     def info(self) -> dict[str, object]:
         cached = self.__dict__.get("_info")
         if cached is None:
-            step, _, iout = self.__dict__["_source"]
-            cached = self.__dict__["_info"] = step._info(iout, self.solve_time)
+            step, buf = self.__dict__["_source"]
+            cached = self.__dict__["_info"] = step._info(buf, self.solve_time)
         return cached
 
     @info.setter
