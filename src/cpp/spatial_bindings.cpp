@@ -233,7 +233,7 @@ struct PyFreeHandStep {
         c.tolerance = c.opt.tolerance;
         out_size = dexik::fh_out_size(c);
         iout_size = dexik::fh_iout_size(c);
-        buffer_size = out_size + iout_size + 2;
+        buffer_size = out_size + iout_size + static_cast<std::size_t>(c.n) + 2;
         ibuf.assign(iout_size, 0);
     }
 
@@ -266,7 +266,7 @@ struct PyFreeHandStep {
     }
 
     // One step into one buffer of buffer_size doubles: fh_step's out, then its integer output
-    // (as doubles: exact, all far below 2^53), then the build and solve times. Returns the step
+    // (as doubles: exact, all far below 2^53), a copy of x, the build and solve times. Returns the step
     // status (0 ok, 1 compromise, 2 relaxed) when solved, 3 for a non-finite row, 4 when the
     // cascade declined (see reason).
     int step_into(const CVec& x, double dt, DOut buf) {
@@ -283,8 +283,10 @@ struct PyFreeHandStep {
             if (code == 0) {
                 double* io = out + out_size;
                 for (std::size_t i = 0; i < iout_size; ++i) io[i] = static_cast<double>(ibuf[i]);
-                io[iout_size] = scratch.build_seconds;
-                io[iout_size + 1] = scratch.solve_seconds;
+                double* xs = io + iout_size;
+                std::copy(x.data(), x.data() + c.n, xs);
+                xs[c.n] = scratch.build_seconds;
+                xs[c.n + 1] = scratch.solve_seconds;
                 code = static_cast<int>(ibuf[3]);
             } else {
                 code += 2;
@@ -313,7 +315,7 @@ void bind_spatial(nb::module_& m) {
         .def_ro("reason", &PyFreeHandStep::reason)
         .def_ro("buffer_size", &PyFreeHandStep::buffer_size)
         .def("step_into", &PyFreeHandStep::step_into, "x"_a, "dt"_a, "buffer"_a,
-             "One step at x into one buffer (out, the integer output, build and solve times): "
+             "One step at x into one buffer (out, the integer output, x, build and solve times): "
              "the status 0-2 when solved, 3 a non-finite row, 4 declined (see reason)")
         .def_prop_rw(
             "shortcut_pass", [](const PyFreeHandStep& s) { return s.scratch.use_fast; },

@@ -127,7 +127,7 @@ def solve_ik(
         controller = problem
         if dt is None:
             raise ModelError("solve_ik(controller, x, t, dt): dt is required with a Controller")
-    return controller.step(np.asarray(x, dtype=float), float(t), float(dt), commit=commit).result
+    return controller.step_result(np.asarray(x, dtype=float), float(t), float(dt), commit=commit)
 
 
 def close_grasp(

@@ -27,7 +27,11 @@ from dexik.kinematics.free_hand import FreeHandModel
 from dexik.kinematics.grasp import GraspModel
 from dexik.solvers.compiled import CompiledClikSolver, CompiledHqpSolver
 from dexik.solvers.factory import Resolver
-from dexik.solvers.freehand_compiled import CompiledFreeHandStep, unsupported_reason
+from dexik.solvers.freehand_compiled import (
+    CompiledFreeHandStep,
+    FreeHandStepResult,
+    unsupported_reason,
+)
 from dexik.solvers.fused import FusedStep, FusedStepResult, compile_step, is_built_in
 from dexik.solvers.result import StepResult
 from dexik.tasks.rows import LevelRows, TaskRows
@@ -123,7 +127,9 @@ class _FreeHandOutput(StepOutput):
         dt: float,
         commit: bool,
     ) -> None:
-        self.__dict__.update(result=result, _args=(controller, x.copy(), t, dt, commit))
+        # the state: a view of the compiled step's own copy of x (FreeHandStepResult.state)
+        x = result.state() if isinstance(result, FreeHandStepResult) else x.copy()
+        self.__dict__.update(result=result, _args=(controller, x, t, dt, commit))
 
     @property
     def context(self) -> TaskContext:
@@ -272,6 +278,17 @@ class Controller:
             result.info.setdefault("engine", "python")
             result.info["fused_failure"] = self.fused_reason
         return StepOutput(result, rows, ctx)
+
+    def step_result(self, x: FloatArray, t: float, dt: float, *, commit: bool = True) -> StepResult:
+        """``step(x, t, dt, commit=commit).result`` (what :func:`dexik.solve_ik` returns): with
+        the compiled free-hand step in use, its result without the :class:`StepOutput` around
+        it (the rest as :meth:`step`)."""
+        fused = self._fused
+        if type(fused) is CompiledFreeHandStep and self._fused_step(x, t, dt) is fused:
+            result = fused.step(x, dt)
+            if result is not None:
+                return result
+        return self.step(x, t, dt, commit=commit).result
 
     def _compiled_or_raise(self, step: FusedStep | CompiledFreeHandStep | None) -> None:
         """Engine ``compiled``: raise when neither compiled step covers the stack and the

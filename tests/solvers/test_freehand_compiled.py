@@ -548,6 +548,19 @@ def test_lazy_result_equals_its_plain_copy() -> None:
         assert clone.status == got.status and clone.solve_time == got.solve_time
     got.levels = []
     assert got.levels == []
+    # the core's times and its copy of the state
+    assert 0.0 < got.build_time < 1.0 and 0.0 < got.solve_time < 1.0
+    got.solve_time = 2.0
+    assert got.solve_time == 2.0
+    x = np.array([0.1, 0.05, -0.3, 0.1])
+    np.testing.assert_array_equal(got.state(), x)
+    # solve_ik takes the result without the step output: the same as Controller.step's
+    ctrl = dexik.Controller(model, levels, HqpSolver(), engine="compiled")
+    a = dexik.solve_ik(ctrl, x, dt=0.01)
+    b = ctrl.step(x, 0.0, 0.01).result
+    assert isinstance(a, FreeHandStepResult) and isinstance(b, FreeHandStepResult)
+    np.testing.assert_array_equal(a.velocity, b.velocity)
+    assert a.levels == b.levels
 
 
 def test_shortcut_pass_equals_the_full_cascade() -> None:

@@ -399,11 +399,39 @@ class FreeHandStepResult(StepResult):
         d["status"] = _STATUS[status]
         d["method"] = "hqp"
         d["backend"] = step._backend
-        times = buf[-2:].tolist()
-        d["build_time"] = times[0]
-        d["solve_time"] = times[1]
         d["fallbacks"] = []
         d["_source"] = (step, buf)
+
+    def state(self) -> FloatArray:
+        """The state ``x`` of the step (the core's copy)."""
+        step, buf = self.__dict__["_source"]
+        at = step._buffer_size - 2 - step.n
+        return buf[at : at + step.n]
+
+    def _times(self) -> None:
+        times = self.__dict__["_source"][1][-2:].tolist()
+        self.__dict__.setdefault("_build_time", times[0])
+        self.__dict__.setdefault("_solve_time", times[1])
+
+    @property
+    def build_time(self) -> float:
+        if "_build_time" not in self.__dict__:
+            self._times()
+        return float(self.__dict__["_build_time"])
+
+    @build_time.setter
+    def build_time(self, value: float) -> None:
+        self.__dict__["_build_time"] = value
+
+    @property
+    def solve_time(self) -> float:
+        if "_solve_time" not in self.__dict__:
+            self._times()
+        return float(self.__dict__["_solve_time"])
+
+    @solve_time.setter
+    def solve_time(self, value: float) -> None:
+        self.__dict__["_solve_time"] = value
 
     @property
     def levels(self) -> list[LevelReport]:
