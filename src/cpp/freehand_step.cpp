@@ -161,14 +161,6 @@ void matmul_into(const double* A, int ar, int ac, const double* B, int bc, std::
     }
 }
 
-// ||A||_F (dense.cpp's fro summed row by row in four partial sums: the same to rounding; it
-// only scales the rank threshold and the margin of the Householder path)
-double fro_of(const Mat& A) {
-    double s = 0.0;
-    for (int i = 0; i < A.rows; ++i) s += dot(A.row(i), A.row(i), A.cols);
-    return std::sqrt(s);
-}
-
 // ||a||_1 in four partial sums (the certificate's slack)
 double l1_of(const double* a, int n) {
     double s0 = 0.0, s1 = 0.0, s2 = 0.0, s3 = 0.0;
@@ -186,7 +178,16 @@ double l1_of(const double* a, int n) {
 }  // namespace
 
 bool fh_fast_cascade(const std::vector<LevelData>& levels, int n, const CascadeOptions& opt,
-                     FhFast& f, CascadeResult& res) {
+                     FhFast& f, CascadeResult& res, const std::vector<std::vector<int>>* a_unit,
+                     const std::vector<std::vector<int>>* c_unit) {
+    // a row with one nonzero a_j (unit column j): its products with v are a_j v_j, which the
+    // dense products equal exactly (the other terms are zeros)
+    auto unit_of = [](const std::vector<std::vector<int>>* u, std::size_t k, int i) {
+        return u != nullptr ? (*u)[k][i] : -1;
+    };
+    auto row_dot = [n](const double* a, int j, const double* v) {
+        return j >= 0 ? a[j] * v[j] : dot(a, v, n);
+    };
     if (!opt.householder_levels || opt.damping != 0.0 || !opt.unconstrained_first) return false;
     std::vector<double>& x = f.x;
     std::vector<double>& Z = f.Z;
@@ -201,6 +202,7 @@ bool fh_fast_cascade(const std::vector<LevelData>& levels, int n, const CascadeO
     f.fr_hi.clear();
     f.fr_beta.clear();
     f.held_row.clear();
+    f.held_unit.clear();
     f.held_val.clear();
     res.ranks.clear();
     res.qp_count = res.shortcuts = res.qp_iterations = 0;
@@ -209,15 +211,18 @@ bool fh_fast_cascade(const std::vector<LevelData>& levels, int n, const CascadeO
         const int j = f.fr_unit[i];
         return j >= 0 ? f.fr_row[i][j] * v[j] : dot(f.fr_row[i], v, n);
     };
-    auto freeze = [&](const double* c, double l, double u) {
-        int nz = 0, last = -1;
-        for (int j = 0; j < n; ++j)
-            if (c[j] != 0.0) {
-                ++nz;
-                last = j;
-            }
+    auto freeze = [&](const double* c, double l, double u, int unit) {
+        if (unit < 0) {
+            int nz = 0, last = -1;
+            for (int j = 0; j < n; ++j)
+                if (c[j] != 0.0) {
+                    ++nz;
+                    last = j;
+                }
+            unit = nz == 1 ? last : -1;
+        }
         f.fr_row.push_back(c);
-        f.fr_unit.push_back(nz == 1 ? last : -1);
+        f.fr_unit.push_back(unit);
         const double cx = gdot(static_cast<int>(f.fr_row.size()) - 1, x.data());
         const double w_lo = std::max(0.0, l - cx), w_hi = std::max(0.0, cx - u);
         const double b = opt.band * (1.0 + std::fabs(cx));
@@ -226,7 +231,7 @@ bool fh_fast_cascade(const std::vector<LevelData>& levels, int n, const CascadeO
         f.fr_beta.push_back(b);
     };
     // whether x + step meets the frozen rows and the level's own (lev may be null)
-    auto feasible = [&](const std::vector<double>& step, const LevelData* lev) {
+    auto feasible = [&](const std::vector<double>& step, const LevelData* lev, std::size_t k) {
         const int mf = static_cast<int>(f.fr_row.size());
         for (int i = 0; i < mf; ++i) {
             const double gx = gdot(i, x.data());
@@ -239,7 +244,7 @@ bool fh_fast_cascade(const std::vector<LevelData>& levels, int n, const CascadeO
             f.xn.resize(n);
             for (int j = 0; j < n; ++j) f.xn[j] = x[j] + step[j];
             for (int i = 0; i < lev->C.rows; ++i) {
-                const double cx = dot(lev->C.row(i), f.xn.data(), n);
+                const double cx = row_dot(lev->C.row(i), unit_of(c_unit, k, i), f.xn.data());
                 if (!(lev->l[i] <= cx && cx <= lev->u[i])) return false;
             }
         }
@@ -252,20 +257,41 @@ bool fh_fast_cascade(const std::vector<LevelData>& levels, int n, const CascadeO
         const int me = lev.A.rows, mi = lev.C.rows;
         if (r == 0) {
             res.ranks.push_back(0);
-            for (int i = 0; i < mi; ++i) freeze(lev.C.row(i), lev.l[i], lev.u[i]);
+            for (int i = 0; i < mi; ++i)
+                freeze(lev.C.row(i), lev.l[i], lev.u[i], unit_of(c_unit, k, i));
             continue;
         }
         int rho = 0;
         if (me) {
-            const double fa = fro_of(lev.A);
+            double fs = 0.0;  // ||A||_F^2 row by row (a unit row: a_j^2, its dot product exactly)
+            for (int i = 0; i < me; ++i) {
+                const int j = unit_of(a_unit, k, i);
+                const double* a = lev.A.row(i);
+                fs += j >= 0 ? a[j] * a[j] : dot(a, a, n);
+            }
+            const double fa = std::sqrt(fs);
             const double* M = lev.A.a.data();
             if (!f.z_eye) {
-                matmul_into(lev.A.a.data(), me, n, Z.data(), r, f.M);
+                // M = A Z (a unit row: a_j times row j of Z, the product's only term)
+                f.M.assign(static_cast<std::size_t>(me) * r, 0.0);
+                for (int i = 0; i < me; ++i) {
+                    const int j = unit_of(a_unit, k, i);
+                    double* mrow = f.M.data() + static_cast<std::size_t>(i) * r;
+                    if (j >= 0) {
+                        const double a = lev.A.row(i)[j];
+                        const double* zr = Z.data() + static_cast<std::size_t>(j) * r;
+                        for (int c2 = 0; c2 < r; ++c2) mrow[c2] = a * zr[c2];
+                    } else {
+                        matmul_into(lev.A.row(i), 1, n, Z.data(), r, f.Mrow);
+                        std::copy(f.Mrow.begin(), f.Mrow.end(), mrow);
+                    }
+                }
                 M = f.M.data();
             }
             if (!f.factor(M, me, r, std::max(opt.rank_tol * fa, 1e-300), fa)) return false;
             f.resid.resize(me);
-            for (int i = 0; i < me; ++i) f.resid[i] = lev.b[i] - dot(lev.A.row(i), x.data(), n);
+            for (int i = 0; i < me; ++i)
+                f.resid[i] = lev.b[i] - row_dot(lev.A.row(i), unit_of(a_unit, k, i), x.data());
             // c: the residual (wide), else (Q^T resid)[:r]
             f.c.assign(f.resid.begin(), f.resid.end());
             if (!f.wide) {
@@ -301,7 +327,7 @@ bool fh_fast_cascade(const std::vector<LevelData>& levels, int n, const CascadeO
         const bool any_frozen = !f.fr_row.empty();
         if (mi == 0 && !any_frozen) {
             for (int i = 0; i < n; ++i) x[i] += step[i];
-        } else if (feasible(step, &lev)) {
+        } else if (feasible(step, &lev, k)) {
             for (int i = 0; i < n; ++i) x[i] += step[i];
             ++res.shortcuts;
         } else {
@@ -329,12 +355,14 @@ bool fh_fast_cascade(const std::vector<LevelData>& levels, int n, const CascadeO
             f.z_eye = false;
         }
         for (int i = 0; i < me; ++i) {
+            const int j = unit_of(a_unit, k, i);
             f.held_row.push_back(lev.A.row(i));
-            f.held_val.push_back(dot(lev.A.row(i), x.data(), n));
+            f.held_unit.push_back(j);
+            f.held_val.push_back(row_dot(lev.A.row(i), j, x.data()));
         }
         for (int i = 0; i < mi; ++i)
             if (lev.l[i] == lev.u[i] && std::isfinite(lev.l[i])) return false;  // a pinned row
-        for (int i = 0; i < mi; ++i) freeze(lev.C.row(i), lev.l[i], lev.u[i]);
+        for (int i = 0; i < mi; ++i) freeze(lev.C.row(i), lev.l[i], lev.u[i], unit_of(c_unit, k, i));
     }
     if (opt.min_norm && f.zcols) {
         const int r = f.zcols;
@@ -346,7 +374,7 @@ bool fh_fast_cascade(const std::vector<LevelData>& levels, int n, const CascadeO
         for (int i = 0; i < n; ++i) step[i] = -dot(Z.data() + static_cast<std::size_t>(i) * r, ztx.data(), r);
         if (f.fr_row.empty()) {
             for (int i = 0; i < n; ++i) x[i] += step[i];
-        } else if (feasible(step, nullptr)) {
+        } else if (feasible(step, nullptr, 0)) {
             for (int i = 0; i < n; ++i) x[i] += step[i];
             ++res.shortcuts;
         } else {
@@ -360,8 +388,10 @@ bool fh_fast_cascade(const std::vector<LevelData>& levels, int n, const CascadeO
     for (double v : x) xmax = std::max(xmax, std::fabs(v));
     auto l1 = [n](const double* a) { return l1_of(a, n); };
     for (std::size_t i = 0; i < f.held_row.size(); ++i) {
-        const double ax = dot(f.held_row[i], x.data(), n);
-        const double slack = opt.tolerance * (1.0 + std::fabs(f.held_val[i]) + l1(f.held_row[i]) * xmax);
+        const int j = f.held_unit[i];
+        const double ax = row_dot(f.held_row[i], j, x.data());
+        const double norm1 = j >= 0 ? std::fabs(f.held_row[i][j]) : l1(f.held_row[i]);
+        const double slack = opt.tolerance * (1.0 + std::fabs(f.held_val[i]) + norm1 * xmax);
         if (!(std::fabs(ax - f.held_val[i]) <= slack)) return false;
     }
     for (std::size_t i = 0; i < f.fr_row.size(); ++i) {
@@ -414,13 +444,21 @@ int fh_step(const FhStepConsts& c, const double* x, double dt, FhScratch& scratc
     auto& in_idx = scratch.in_idx;
     auto& in_pos = scratch.in_pos;
     auto& eq_pos = scratch.eq_pos;
+    // per level: the one nonzero column of each equality and inequality row (selection and
+    // rate-bound rows), -1 for the others
+    auto& a_unit = scratch.a_unit;
+    auto& c_unit = scratch.c_unit;
     in_idx.resize(L);
     in_pos.resize(L);
     eq_pos.resize(L);
+    a_unit.resize(L);
+    c_unit.resize(L);
     for (int k = 0; k < L; ++k) {
         in_idx[k].clear();
         in_pos[k].clear();
         eq_pos[k].clear();
+        a_unit[k].clear();
+        c_unit[k].clear();
     }
     std::vector<double>& g = scratch.g;
     std::vector<double>& J = scratch.J;
@@ -446,6 +484,7 @@ int fh_step(const FhStepConsts& c, const double* x, double dt, FhScratch& scratc
                     const std::size_t o = lev.C.a.size();
                     lev.C.a.resize(o + n, 0.0);
                     lev.C.a[o + i] = task.sw;
+                    c_unit[k].push_back(i);
                     lev.l.push_back(lo);
                     lev.u.push_back(hi);
                     ++lev.C.rows;
@@ -513,6 +552,7 @@ int fh_step(const FhStepConsts& c, const double* x, double dt, FhScratch& scratc
                     const std::size_t o = lev.C.a.size();
                     lev.C.a.resize(o + n);
                     write_row(i, lev.C.a.data() + o);
+                    c_unit[k].push_back(sel ? static_cast<int>(task.idx[i]) : -1);
                     lev.l.push_back(sl);
                     lev.u.push_back(su);
                     ++lev.C.rows;
@@ -530,6 +570,7 @@ int fh_step(const FhStepConsts& c, const double* x, double dt, FhScratch& scratc
                 const std::size_t o = lev.A.a.size();
                 lev.A.a.resize(o + n);
                 write_row(i, lev.A.a.data() + o);
+                a_unit[k].push_back(sel ? static_cast<int>(task.idx[i]) : -1);
                 lev.b.push_back(target);
                 ++lev.A.rows;
                 eq_pos[k].push_back(row);
@@ -540,7 +581,8 @@ int fh_step(const FhStepConsts& c, const double* x, double dt, FhScratch& scratc
     const auto t_rows = std::chrono::steady_clock::now();
     scratch.build_seconds = std::chrono::duration<double>(t_rows - t_start).count();
     CascadeResult& res = scratch.res;
-    scratch.last_fast = scratch.use_fast && fh_fast_cascade(work, n, c.opt, scratch.fast, res);
+    scratch.last_fast =
+        scratch.use_fast && fh_fast_cascade(work, n, c.opt, scratch.fast, res, &a_unit, &c_unit);
     if (!scratch.last_fast) {
         res = hqp_cascade(work, n, c.opt);
         if (!res.ok) {
@@ -564,7 +606,9 @@ int fh_step(const FhStepConsts& c, const double* x, double dt, FhScratch& scratc
         active.clear();
         double sq = 0.0;
         for (int i = 0; i < lev.A.rows; ++i) {
-            const double r = dot(lev.A.row(i), res.x.data(), n) - lev.b[i];
+            const int j = a_unit[k][i];
+            const double ax = j >= 0 ? lev.A.row(i)[j] * res.x[j] : dot(lev.A.row(i), res.x.data(), n);
+            const double r = ax - lev.b[i];
             sq += r * r;
         }
         const double eq_res = std::sqrt(sq);
@@ -576,7 +620,8 @@ int fh_step(const FhStepConsts& c, const double* x, double dt, FhScratch& scratc
         double vq = 0.0;
         bool ineq_relaxed = false;
         for (int i = 0; i < lev.C.rows; ++i) {
-            const double cx = dot(lev.C.row(i), res.x.data(), n);
+            const int j = c_unit[k][i];
+            const double cx = j >= 0 ? lev.C.row(i)[j] * res.x[j] : dot(lev.C.row(i), res.x.data(), n);
             const double lo = lev.l[i], hi = lev.u[i];
             const double band = tol * (1.0 + std::fabs(cx));
             const double w = cx < lo ? lo - cx : (cx > hi ? cx - hi : 0.0);

@@ -51,7 +51,7 @@ struct FhFast {
     bool factor(const double* M, int m, int r, double thr, double fro_a);
     void reflect(int j, double* e) const;
     // the pass: x, the null-space basis Z (n x zcols), work vectors
-    std::vector<double> x, Z, Znew, M, resid, c, u, step, xn, ztx, N, e;
+    std::vector<double> x, Z, Znew, M, Mrow, resid, c, u, step, xn, ztx, N, e;
     int zcols = 0;
     bool z_eye = true;
     // frozen inequality rows (pointers into the levels' C), their one nonzero column or -1
@@ -60,6 +60,7 @@ struct FhFast {
     std::vector<double> fr_lo, fr_hi, fr_beta;
     // rows held by the solved levels and their values
     std::vector<const double*> held_row;
+    std::vector<int> held_unit;
     std::vector<double> held_val;
 };
 
@@ -70,6 +71,7 @@ struct FhScratch {
     std::vector<double> Jf, g, J;
     std::vector<char> have;
     std::vector<std::vector<int>> in_idx, in_pos, eq_pos;
+    std::vector<std::vector<int>> a_unit, c_unit;  // per level: each row's one nonzero column, or -1
     std::vector<int> relaxed, active;
     FhFast fast;
     CascadeResult res;
@@ -82,9 +84,12 @@ struct FhScratch {
 // hqp_cascade's answer on a step where no level needs a QP (every level factored by the
 // Householder path, every unconstrained step feasible, no pinned row), computed with the same
 // operations on f's buffers and certified as hqp_cascade certifies; false on any other step
-// (then res is unspecified and the caller runs hqp_cascade).
+// (then res is unspecified and the caller runs hqp_cascade). a_unit, c_unit (may be null): per
+// level, the one nonzero column of each equality / inequality row, or -1 (a dense row).
 bool fh_fast_cascade(const std::vector<LevelData>& levels, int n, const CascadeOptions& opt,
-                     FhFast& f, CascadeResult& res);
+                     FhFast& f, CascadeResult& res,
+                     const std::vector<std::vector<int>>* a_unit = nullptr,
+                     const std::vector<std::vector<int>>* c_unit = nullptr);
 
 // Sizes of the output buffers of fh_step.
 std::size_t fh_out_size(const FhStepConsts& c);
