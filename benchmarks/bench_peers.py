@@ -49,6 +49,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import platform
 import re
 import statistics
@@ -342,6 +343,7 @@ def main(argv: list[str] | None = None) -> int:
     }
     from baseline import d_median_us  # benchmarks/baseline.py: D, the project's speed baseline
 
+    load_before = os.getloadavg() if hasattr(os, "getloadavg") else None
     d_before = d_median_us()
     results: dict[str, dict | str] = {}
     for _ in range(max(1, args.repeats)):  # interleaved: load changes hit every solver alike
@@ -359,6 +361,14 @@ def main(argv: list[str] | None = None) -> int:
             else:
                 results[label] = r
     d_us = 0.5 * (d_before + d_median_us())
+    load_after = os.getloadavg() if hasattr(os, "getloadavg") else None
+    load = (
+        f"; load average (1, 5, 15 min) {load_before[0]:.2f}, {load_before[1]:.2f}, "
+        f"{load_before[2]:.2f} before the run, {load_after[0]:.2f}, {load_after[1]:.2f}, "
+        f"{load_after[2]:.2f} after"
+        if load_before and load_after
+        else ""
+    )
     pink = results.get("pink (daqp)")
     pink_us = 1e6 * statistics.median(pink["times"]) if isinstance(pink, dict) else None
     placo_run = next(
@@ -424,7 +434,8 @@ def main(argv: list[str] | None = None) -> int:
             table,
             "",
             f"Machine: {platform.processor() or platform.machine()}, Python "
-            f"{platform.python_version()}, shared 2-core machine (timings are indicative).",
+            f"{platform.python_version()}, shared 2-core machine (timings are indicative)"
+            f"{load}.",
             "Versions: " + ", ".join(versions) + ".",
             "",
         ]

@@ -1,8 +1,8 @@
 // The free-hand control step in one call (dexik.solvers.freehand_compiled): the spatial tree's
 // kinematics (spatial.hpp), the rows of the built-in free-hand tasks (frame position and
 // orientation, posture and joint limits in track or bound mode, rate bounds), the HQP cascade
-// (cascade.hpp) and the per-level reports of dexik.solvers.hqp (residuals, active and relaxed
-// rows, the step status).
+// (cascade.hpp; a step without a QP by the cascade's shortcut pass, fh_fast_cascade) and the
+// per-level reports of dexik.solvers.hqp (residuals, active and relaxed rows, the step status).
 #pragma once
 
 #include <cstdint>

@@ -33,8 +33,11 @@ rate limits) was replaced, and :class:`~dexik.simulate.Controller` then builds t
 comparison per step while nothing was assigned: every assignment of a watched attribute (or a
 target) on any task bumps a generation counter (:data:`dexik.tasks.task.BUILD_ATTRIBUTES`,
 :data:`~dexik.tasks.task.TARGET_ATTRIBUTES`), and only a new generation makes the step compare
-its watched attributes by identity. The :class:`StepResult` of a step builds its ``levels`` and
-``info`` from the core's output buffers on first access. A step whose rows are not finite or whose
+its watched attributes by identity. The core writes a step into one buffer (velocity, reports,
+its copy of ``x``, its build and solve times); the step's :class:`FreeHandStepResult` reads the
+``levels``, ``info`` and times from it on first access. A step that needs no QP takes the
+cascade's shortcut pass in the core (``src/cpp/freehand_step.cpp``: the cascade's own answer
+without its allocations), the others the full cascade. A step whose rows are not finite or whose
 cascade the core cannot certify returns None: the caller runs the Python path, which raises the
 error naming the task or solves the step by the Python cascade.
 """
