@@ -277,7 +277,8 @@ struct PyFreeHandStep {
             throw std::invalid_argument("output buffer has the wrong size");
         int code;
         {
-            nb::gil_scoped_release release;
+            // the GIL is held: a step takes ~10 us, less than handing the GIL over and back
+            // costs under load, and two threads stepping one object would share its scratch
             double* out = buf.data();
             code = dexik::fh_step(c, x.data(), dt, scratch, out, ibuf.data(), reason);
             if (code == 0) {
