@@ -73,8 +73,11 @@ void apply_qt(const std::vector<Vec>& refl, double* e, int nv) {
 }
 
 // Minimum-norm solution of min ||M u + w|| (M: m x k) by column-pivoted Householder QR,
-// rank cutoff rel * |R_00|.
-Vec lsq_pivoted(Mat M, Vec w, double rel) {
+// rank cutoff max(rel * |R_00|, floor). The floor is the absolute scale below which a column is
+// round-off of zero: a cutoff relative to |R_00| alone keeps a matrix that is all round-off
+// (M = D Z where every column of Z lies in the flat coordinates up to 1e-16) at rank >= 1 and
+// answers u ~ 1e17 (tests/solvers/data/fused_declined_*.npz).
+Vec lsq_pivoted(Mat M, Vec w, double rel, double floor) {
     const int m = M.rows, k = M.cols;
     std::vector<int> perm(k);
     for (int j = 0; j < k; ++j) perm[j] = j;
@@ -100,7 +103,7 @@ Vec lsq_pivoted(Mat M, Vec w, double rel) {
         for (int i = j; i < m; ++i) nrm += M(i, j) * M(i, j);
         nrm = std::sqrt(nrm);
         if (j == 0) r00 = nrm;
-        if (nrm <= rel * r00 || nrm == 0.0) break;
+        if (nrm <= rel * r00 || nrm <= floor || nrm == 0.0) break;
         const double alpha = M(j, j) > 0 ? -nrm : nrm;
         Vec v(m, 0.0);
         for (int i = j; i < m; ++i) v[i] = M(i, j);
@@ -207,7 +210,11 @@ QpResult solve_qp(const Vec& h, const Vec& f, const Mat& A_in, const Vec& lo_in,
         }
     }
     Vec sq(nv), w(nv);
-    for (int j = 0; j < nv; ++j) sq[j] = std::sqrt(h[j]);
+    double sqmax = 0.0;
+    for (int j = 0; j < nv; ++j) {
+        sq[j] = std::sqrt(h[j]);
+        sqmax = std::max(sqmax, sq[j]);
+    }
     Vec v = v0;
     // working set: row index, side (+1 upper, -1 lower, 0 both bounds equal)
     std::vector<int> W;
@@ -270,7 +277,8 @@ QpResult solve_qp(const Vec& h, const Vec& f, const Mat& A_in, const Vec& lo_in,
             for (int i = 0; i < nv; ++i)
                 for (int c = 0; c < nz; ++c) DZ(i, c) = sq[i] * Z(i, c);
             for (int j = 0; j < nv; ++j) w[j] = sq[j] > 0.0 ? g[j] / sq[j] : 0.0;
-            Vec u = lsq_pivoted(DZ, w, 1e-13);
+            // Z has orthonormal columns: a column of D Z below 1e-13 max sqrt(h) is round-off
+            Vec u = lsq_pivoted(DZ, w, 1e-13, 1e-13 * sqmax);
             for (int i = 0; i < nv; ++i) p[i] = dot(Z.row(i), u.data(), nz);
         }
         double pn = 0.0, vn = 0.0;

@@ -20,7 +20,6 @@ import pytest
 from case_study import bar_experiment
 from dexik.exceptions import ModelError
 from dexik.kinematics.grasp import GraspModel
-from dexik.kinematics.planar_compiled import use_compiled_model
 from dexik.kinematics.surface import PlanarCircle, PlanarLine
 from dexik.simulate import Controller, simulate
 from dexik.solvers import compiled
@@ -305,10 +304,9 @@ def _random_grasps(rng: np.random.Generator, count: int):
         model, x = random_grasp(
             rng, planar=True, surface=surfaces[k % len(surfaces)], kinds=kinds, shared=bool(k % 2)
         )
-        # the Python path on the compiled planar model too (equal to the Python model to 1e-12,
-        # tests/kinematics/test_planar_compiled.py): both paths then see the same Jacobians, so
-        # that an ill-conditioned random level cannot magnify a 1e-16 difference of the model
-        assert use_compiled_model(model)
+        # the Python path on the Python planar model (equal to the compiled one to 1e-12,
+        # tests/kinematics/test_planar_compiled.py); the cascade keeps no round-off coupling
+        # that could magnify their 1e-16 differences (test_cascade_roundoff.py)
         out.append((model, x))
     out.append((bar_experiment("hqp").controller.model, bar_experiment("hqp").x0))
     return out
@@ -321,6 +319,7 @@ def test_random_stacks_equal_python_path(method: str) -> None:
     grasps = _random_grasps(rng, 40)
     trials = 1000 if hqp else 500
     fused_steps = declined = switched = 0
+    reasons: list[str] = []
     for trial in range(trials):
         model, x0 = grasps[trial % len(grasps)]
         x = x0 + rng.normal(scale=0.2, size=x0.size)
@@ -360,10 +359,14 @@ def test_random_stacks_equal_python_path(method: str) -> None:
                 _assert_same_step(a, b)
             else:
                 declined += 1
+                reasons.append(f"trial {trial}: {ctrl.fused_reason}")
                 _assert_same_step(a, b, tol=0.0)
             x = x + dt * b.velocity
             t += dt
     assert fused_steps >= 0.9 * trials * 2, (fused_steps, declined)
+    # the core certifies (nearly) every step: 27 of 3000 were declined before its QP's rank
+    # cutoff had an absolute floor (test_fused_declined.py), none since on this machine
+    assert declined <= 3, reasons
     assert switched >= 10  # thresholds did switch within the trials
 
 
