@@ -27,8 +27,10 @@ struct CascadeOptions {
     bool min_norm = true;
     bool unconstrained_first = true;
     // a level's equalities by a Householder LQ/QR instead of the SVD when A_k Z has full rank
-    // with a certified margin (see level_by_householder in cascade.cpp); damping 0 only
-    bool householder_levels = false;
+    // with a certified margin (see HhLevel in cascade.cpp); damping 0 only. On by default (the
+    // fused step, CompiledHqpSolver): the 12 x 20 main level of bar_hqp by the Jacobi SVD was
+    // half of the cascade (25 of 50 us a step), by Householder 4 us
+    bool householder_levels = true;
 };
 
 struct CascadeResult {

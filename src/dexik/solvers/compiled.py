@@ -4,7 +4,9 @@
 one C++ call: the same lexicographic problem (the module docstring of :mod:`dexik.solvers.hqp`:
 levels in the coordinates ``x = x_{k-1} + B [y; t]``, signed slacks, frozen rows with their
 bands, rows with ``lower == upper`` frozen exactly, the final minimum-norm regularization), with
-the SVDs by one-sided Jacobi and every level QP solved by a dense primal active-set method of
+a level's equality rows by a Householder LQ/QR of ``A_k Z`` where it has full rank with a
+certified margin (``sigma_min >= 1 / ||R^-1||_F`` above the rank threshold and
+``1e-5 ||A_k||_F``), else by a one-sided Jacobi SVD, and every level QP solved by a dense primal active-set method of
 the project's own (``src/cpp/qp.cpp``). Its QP needs no curvature on the flat coordinates ``t``
 (the equality subproblems are least-squares problems solved by a rank-revealing QR), so there is
 no ``mu`` bias to polish away, and its answer is accepted only when the KKT conditions hold:
