@@ -12,6 +12,27 @@ namespace {
 
 const double kInf = std::numeric_limits<double>::infinity();
 
+// a[j] = sum_t g[t] B(t, j) for j < r (B: n x >= r, row-major), each sum over t = 0..n-1 in
+// order as the plain loop forms it (bitwise the same: a zero g[t] adds +-0 to a sum that starts
+// at +0 and so is skipped), row by row of B so that the inner loop is contiguous
+void row_times(const double* g, const Mat& B, int n, int r, double* a) {
+    std::fill(a, a + r, 0.0);
+    for (int t = 0; t < n; ++t) {
+        const double gt = g[t];
+        if (gt == 0.0) continue;
+        const double* bt = B.row(t);
+        for (int j = 0; j < r; ++j) a[j] += gt * bt[j];
+    }
+}
+
+// sum of the squares of g (length n) in order, zeros skipped (bitwise the plain loop's)
+double sq_norm(const double* g, int n) {
+    double s = 0.0;
+    for (int t = 0; t < n; ++t)
+        if (g[t] != 0.0) s += g[t] * g[t];
+    return s;
+}
+
 // Frozen inequality rows lo <= G x <= hi of the levels already solved; beta their bands.
 struct Frozen {
     Vec G;  // the rows, stacked (row-major, n columns each)
@@ -24,6 +45,19 @@ struct Frozen {
     double gdot(int i, const double* v) const {
         const int j = unit[i];
         return j >= 0 ? row(i)[j] * v[j] : dot(row(i), v, ncols);
+    }
+
+    // ||g_i||^2 and g_i B (row_times, sq_norm: a row with one nonzero has that one term)
+    double sq_norm(int i) const {
+        const int j = unit[i];
+        return j >= 0 ? row(i)[j] * row(i)[j] : dexik::sq_norm(row(i), ncols);
+    }
+    void times(int i, const Mat& B, int r, double* a) const {
+        const int j = unit[i];
+        if (j < 0) return row_times(row(i), B, ncols, r, a);
+        const double g = row(i)[j];
+        const double* bj = B.row(j);
+        for (int c = 0; c < r; ++c) a[c] = 0.0 + g * bj[c];
     }
 
     void add_row(const double* c, double l, double u, const Vec& x, double band) {
@@ -334,12 +368,11 @@ CascadeResult hqp_cascade(const std::vector<LevelData>& levels, int n, const Cas
                 const Vec bn = column_norms(B, r);
                 for (int i = 0; i < fr.m(); ++i) {
                     Vec a(nv, 0.0);
-                    double na = 0.0, ng = 0.0;
-                    for (int t = 0; t < n; ++t) ng += fr.row(i)[t] * fr.row(i)[t];
+                    double na = 0.0;
+                    const double ng = fr.sq_norm(i);
+                    fr.times(i, B, r, a.data());
                     for (int j = 0; j < r; ++j) {
-                        double s = 0.0;
-                        for (int t = 0; t < n; ++t) s += fr.row(i)[t] * B(t, j);
-                        a[j] = below_roundoff(s, ng, bn[j]) ? 0.0 : s;
+                        if (below_roundoff(a[j], ng, bn[j])) a[j] = 0.0;
                         na += a[j] * a[j];
                     }
                     if (std::sqrt(na) > 1e-12 * (1.0 + std::sqrt(ng))) {
@@ -353,11 +386,7 @@ CascadeResult hqp_cascade(const std::vector<LevelData>& levels, int n, const Cas
             const Vec Cx = matvec(lev.C, x.data());
             for (int i = 0; i < mi; ++i) {
                 Vec a(nv, 0.0);
-                for (int j = 0; j < r; ++j) {
-                    double s = 0.0;
-                    for (int t = 0; t < n; ++t) s += lev.C(i, t) * B(t, j);
-                    a[j] = s;
-                }
+                row_times(lev.C.row(i), B, n, r, a.data());
                 a[r + i] = -1.0;
                 const double l_rel = lev.l[i] - Cx[i], u_rel = lev.u[i] - Cx[i];
                 rows.push_back(std::move(a));
@@ -437,12 +466,11 @@ CascadeResult hqp_cascade(const std::vector<LevelData>& levels, int n, const Cas
             const Vec zn = column_norms(Z, r);
             for (int i = 0; i < fr.m(); ++i) {
                 Vec a(r, 0.0);
-                double na = 0.0, ng = 0.0;
-                for (int t = 0; t < n; ++t) ng += fr.row(i)[t] * fr.row(i)[t];
+                double na = 0.0;
+                const double ng = fr.sq_norm(i);
+                fr.times(i, Z, r, a.data());
                 for (int j = 0; j < r; ++j) {
-                    double s = 0.0;
-                    for (int t = 0; t < n; ++t) s += fr.row(i)[t] * Z(t, j);
-                    a[j] = below_roundoff(s, ng, zn[j]) ? 0.0 : s;
+                    if (below_roundoff(a[j], ng, zn[j])) a[j] = 0.0;
                     na += a[j] * a[j];
                 }
                 if (std::sqrt(na) > 1e-12 * (1.0 + std::sqrt(ng))) {

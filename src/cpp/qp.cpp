@@ -16,26 +16,55 @@
 namespace dexik {
 namespace {
 
-struct Householder {
-    // Q R = M (M: rows x cols, rows >= cols not required); reflectors stored as vectors.
-    std::vector<Vec> v;
-    std::vector<double> rdiag;
+// Storage the active-set iterations reuse (one per thread: the binding releases the GIL), so
+// that an iteration allocates nothing once the shapes have been seen. The arithmetic is the
+// allocating version's, operation for operation (the answers are bitwise the same).
+struct Work {
+    Mat X;                    // the QR of the working rows: nv x w, then R
+    std::vector<Vec> refl;    // reflectors (length nv each; the first nrefl in use)
+    int nrefl = 0;
+    Mat Z, DZ;                // null-space basis and D Z
+    Vec e;                    // a column of Q
+    // lsq_pivoted
+    std::vector<int> perm;
+    Vec cn, hv, z, u;
+    std::vector<Vec> right;
 };
 
-// QR of the columns of Mt^T: we factor the matrix whose columns are the rows of AW (nv x w).
-// Returns the rank-revealing R diagonal and the reflectors; Q^T applied on demand.
-void qr_columns(const std::vector<const double*>& cols, int nv, Mat& R, std::vector<Vec>& refl) {
-    const int w = static_cast<int>(cols.size());
-    Mat X(nv, w);
-    for (int j = 0; j < w; ++j)
-        for (int i = 0; i < nv; ++i) X(i, j) = cols[j][i];
-    refl.clear();
+Work& work() {
+    thread_local Work w;
+    return w;
+}
+
+// v <- a vector of length n, all zero (its storage kept)
+void zeros(Vec& v, int n) { v.assign(static_cast<std::size_t>(n), 0.0); }
+
+// M as an r x c matrix, its storage reused (entries left to the caller)
+void shape(Mat& M, int r, int c) {
+    M.rows = r;
+    M.cols = c;
+    M.a.resize(static_cast<std::size_t>(r) * c);
+}
+
+// QR of the columns of Mt^T: we factor the matrix whose columns are the rows W of A (nv x w).
+// wk.X holds R after the call, wk.refl[0..nrefl) the reflectors; Q^T applied on demand.
+void qr_columns(const Mat& A, const std::vector<int>& W, int nv, Work& wk) {
+    const int w = static_cast<int>(W.size());
+    Mat& X = wk.X;
+    shape(X, nv, w);
+    for (int j = 0; j < w; ++j) {
+        const double* col = A.row(W[j]);
+        for (int i = 0; i < nv; ++i) X(i, j) = col[i];
+    }
     const int steps = std::min(nv, w);
+    if (static_cast<int>(wk.refl.size()) < steps) wk.refl.resize(steps);
+    wk.nrefl = steps;
     for (int j = 0; j < steps; ++j) {
         double nrm = 0.0;
         for (int i = j; i < nv; ++i) nrm += X(i, j) * X(i, j);
         nrm = std::sqrt(nrm);
-        Vec v(nv, 0.0);
+        Vec& v = wk.refl[j];
+        zeros(v, nv);
         const double alpha = X(j, j) > 0 ? -nrm : nrm;
         for (int i = j; i < nv; ++i) v[i] = X(i, j);
         v[j] -= alpha;
@@ -48,15 +77,13 @@ void qr_columns(const std::vector<const double*>& cols, int nv, Mat& R, std::vec
                 for (int i = j; i < nv; ++i) X(i, c) -= 2.0 * s * v[i];
             }
         }
-        refl.push_back(std::move(v));
     }
-    R = X;
 }
 
 // e <- Q e  (Q = H_0 H_1 ... H_{k-1})
-void apply_q(const std::vector<Vec>& refl, double* e, int nv) {
-    for (int j = static_cast<int>(refl.size()) - 1; j >= 0; --j) {
-        const Vec& v = refl[j];
+void apply_q(const Work& wk, double* e, int nv) {
+    for (int j = wk.nrefl - 1; j >= 0; --j) {
+        const Vec& v = wk.refl[j];
         const double s = 2.0 * dot(v.data(), e, nv);
         if (s != 0.0)
             for (int i = 0; i < nv; ++i) e[i] -= s * v[i];
@@ -64,8 +91,9 @@ void apply_q(const std::vector<Vec>& refl, double* e, int nv) {
 }
 
 // e <- Q^T e
-void apply_qt(const std::vector<Vec>& refl, double* e, int nv) {
-    for (const Vec& v : refl) {
+void apply_qt(const Work& wk, double* e, int nv) {
+    for (int j = 0; j < wk.nrefl; ++j) {
+        const Vec& v = wk.refl[j];
         const double s = 2.0 * dot(v.data(), e, nv);
         if (s != 0.0)
             for (int i = 0; i < nv; ++i) e[i] -= s * v[i];
@@ -76,12 +104,15 @@ void apply_qt(const std::vector<Vec>& refl, double* e, int nv) {
 // rank cutoff max(rel * |R_00|, floor). The floor is the absolute scale below which a column is
 // round-off of zero: a cutoff relative to |R_00| alone keeps a matrix that is all round-off
 // (M = D Z where every column of Z lies in the flat coordinates up to 1e-16) at rank >= 1 and
-// answers u ~ 1e17 (tests/solvers/data/fused_declined_*.npz).
-Vec lsq_pivoted(Mat M, Vec w, double rel, double floor) {
+// answers u ~ 1e17 (tests/solvers/data/fused_declined_cascades.npz). M and w are overwritten;
+// the answer is wk.u.
+void lsq_pivoted(Mat& M, Vec& w, double rel, double floor, Work& wk) {
     const int m = M.rows, k = M.cols;
-    std::vector<int> perm(k);
+    std::vector<int>& perm = wk.perm;
+    perm.resize(k);
     for (int j = 0; j < k; ++j) perm[j] = j;
-    Vec cn(k);
+    Vec& cn = wk.cn;
+    cn.resize(k);
     for (int j = 0; j < k; ++j) {
         double s = 0.0;
         for (int i = 0; i < m; ++i) s += M(i, j) * M(i, j);
@@ -90,6 +121,7 @@ Vec lsq_pivoted(Mat M, Vec w, double rel, double floor) {
     const int steps = std::min(m, k);
     int rank = 0;
     double r00 = 0.0;
+    Vec& v = wk.hv;
     for (int j = 0; j < steps; ++j) {
         int best = j;
         for (int c = j + 1; c < k; ++c)
@@ -105,7 +137,7 @@ Vec lsq_pivoted(Mat M, Vec w, double rel, double floor) {
         if (j == 0) r00 = nrm;
         if (nrm <= rel * r00 || nrm <= floor || nrm == 0.0) break;
         const double alpha = M(j, j) > 0 ? -nrm : nrm;
-        Vec v(m, 0.0);
+        zeros(v, m);
         for (int i = j; i < m; ++i) v[i] = M(i, j);
         v[j] -= alpha;
         const double vn = std::sqrt(dot(v.data(), v.data(), m));
@@ -131,34 +163,36 @@ Vec lsq_pivoted(Mat M, Vec w, double rel, double floor) {
     }
     // minimum-norm solution (complete orthogonal decomposition): Householder reflections from
     // the right zero R12 in [R11 R12] = [T 0] Q2, then u = P Q2^T [T^-1 (-(Q^T w)[:rank]); 0]
-    std::vector<Vec> right(rank);
+    std::vector<Vec>& right = wk.right;
+    if (static_cast<int>(right.size()) < rank) right.resize(rank);
     if (rank < k) {
         for (int i = rank - 1; i >= 0; --i) {
             // reflector on the entries (i, i) and (i, rank..k-1) of row i
-            Vec v(k, 0.0);
+            Vec& rv = right[i];
+            zeros(rv, k);
             double nrm = M(i, i) * M(i, i);
             for (int c = rank; c < k; ++c) nrm += M(i, c) * M(i, c);
             nrm = std::sqrt(nrm);
             const double alpha = M(i, i) > 0 ? -nrm : nrm;
-            v[i] = M(i, i) - alpha;
-            for (int c = rank; c < k; ++c) v[c] = M(i, c);
-            double vn = v[i] * v[i];
-            for (int c = rank; c < k; ++c) vn += v[c] * v[c];
+            rv[i] = M(i, i) - alpha;
+            for (int c = rank; c < k; ++c) rv[c] = M(i, c);
+            double vn = rv[i] * rv[i];
+            for (int c = rank; c < k; ++c) vn += rv[c] * rv[c];
             vn = std::sqrt(vn);
             if (vn > 0.0) {
-                v[i] /= vn;
-                for (int c = rank; c < k; ++c) v[c] /= vn;
+                rv[i] /= vn;
+                for (int c = rank; c < k; ++c) rv[c] /= vn;
                 for (int row = 0; row <= i; ++row) {
-                    double s = M(row, i) * v[i];
-                    for (int c = rank; c < k; ++c) s += M(row, c) * v[c];
-                    M(row, i) -= 2.0 * s * v[i];
-                    for (int c = rank; c < k; ++c) M(row, c) -= 2.0 * s * v[c];
+                    double s = M(row, i) * rv[i];
+                    for (int c = rank; c < k; ++c) s += M(row, c) * rv[c];
+                    M(row, i) -= 2.0 * s * rv[i];
+                    for (int c = rank; c < k; ++c) M(row, c) -= 2.0 * s * rv[c];
                 }
             }
-            right[i] = std::move(v);
         }
     }
-    Vec z(k, 0.0);
+    Vec& z = wk.z;
+    zeros(z, k);
     for (int i = rank - 1; i >= 0; --i) {
         double s = -w[i];
         for (int c = i + 1; c < rank; ++c) s -= M(i, c) * z[c];
@@ -167,17 +201,16 @@ Vec lsq_pivoted(Mat M, Vec w, double rel, double floor) {
     // [R11 R12] = [T 0] H_0 ... H_{rank-1}: u = H_{rank-1} ... H_0 z (H_0 applied first)
     if (rank < k) {
         for (int i = 0; i < rank; ++i) {
-            const Vec& v = right[i];
-            if (v.empty()) continue;
-            double s = v[i] * z[i];
-            for (int c = rank; c < k; ++c) s += v[c] * z[c];
-            z[i] -= 2.0 * s * v[i];
-            for (int c = rank; c < k; ++c) z[c] -= 2.0 * s * v[c];
+            const Vec& rv = right[i];
+            double s = rv[i] * z[i];
+            for (int c = rank; c < k; ++c) s += rv[c] * z[c];
+            z[i] -= 2.0 * s * rv[i];
+            for (int c = rank; c < k; ++c) z[c] -= 2.0 * s * rv[c];
         }
     }
-    Vec u(k, 0.0);
+    Vec& u = wk.u;
+    zeros(u, k);
     for (int i = 0; i < k; ++i) u[perm[i]] = z[i];
-    return u;
 }
 
 }  // namespace
@@ -225,13 +258,11 @@ QpResult solve_qp(const Vec& h, const Vec& f, const Mat& A_in, const Vec& lo_in,
             side[k] = 0;
         }
     const int max_iter = 20 * (m + nv) + 100;
-    Mat R;
-    std::vector<Vec> refl;
+    Work& wk = work();
+    const Mat& R = wk.X;
     Vec lamW;
     auto factor = [&](int& rank) {
-        std::vector<const double*> cols;
-        for (int k : W) cols.push_back(A.row(k));
-        qr_columns(cols, nv, R, refl);
+        qr_columns(A, W, nv, wk);
         rank = 0;
         for (int j = 0; j < std::min<int>(nv, static_cast<int>(W.size())); ++j)
             if (std::fabs(R(j, j)) > 1e-12) rank = j + 1; else break;
@@ -239,8 +270,9 @@ QpResult solve_qp(const Vec& h, const Vec& f, const Mat& A_in, const Vec& lo_in,
     auto multipliers = [&](const Vec& g) {
         // A_W^T lam = -g: Q R lam = -g  =>  R lam = -(Q^T g)[:w]
         const int wn = static_cast<int>(W.size());
-        Vec e(g);
-        apply_qt(refl, e.data(), nv);
+        Vec& e = wk.e;
+        e = g;
+        apply_qt(wk, e.data(), nv);
         lamW.assign(wn, 0.0);
         for (int i = wn - 1; i >= 0; --i) {
             double s = -e[i];
@@ -250,6 +282,7 @@ QpResult solve_qp(const Vec& h, const Vec& f, const Mat& A_in, const Vec& lo_in,
     };
     bool optimal = false;
     int it = 0;
+    Vec g(nv), p(nv);
     for (; it < max_iter; ++it) {
         int rank = 0;
         factor(rank);
@@ -262,23 +295,26 @@ QpResult solve_qp(const Vec& h, const Vec& f, const Mat& A_in, const Vec& lo_in,
         }
         const int wn = static_cast<int>(W.size());
         const int nz = nv - wn;
-        Vec g(nv);
         for (int j = 0; j < nv; ++j) g[j] = h[j] * v[j] + f[j];
-        Vec p(nv, 0.0);
+        zeros(p, nv);
         if (nz > 0) {
-            Mat Z(nv, nz);
+            Mat& Z = wk.Z;
+            shape(Z, nv, nz);
+            Vec& e = wk.e;
             for (int c = 0; c < nz; ++c) {
-                Vec e(nv, 0.0);
+                zeros(e, nv);
                 e[wn + c] = 1.0;
-                apply_q(refl, e.data(), nv);
+                apply_q(wk, e.data(), nv);
                 for (int i = 0; i < nv; ++i) Z(i, c) = e[i];
             }
-            Mat DZ(nv, nz);
+            Mat& DZ = wk.DZ;
+            shape(DZ, nv, nz);
             for (int i = 0; i < nv; ++i)
                 for (int c = 0; c < nz; ++c) DZ(i, c) = sq[i] * Z(i, c);
             for (int j = 0; j < nv; ++j) w[j] = sq[j] > 0.0 ? g[j] / sq[j] : 0.0;
             // Z has orthonormal columns: a column of D Z below 1e-13 max sqrt(h) is round-off
-            Vec u = lsq_pivoted(DZ, w, 1e-13, 1e-13 * sqmax);
+            lsq_pivoted(DZ, w, 1e-13, 1e-13 * sqmax, wk);
+            const Vec& u = wk.u;
             for (int i = 0; i < nv; ++i) p[i] = dot(Z.row(i), u.data(), nz);
         }
         double pn = 0.0, vn = 0.0;
