@@ -113,16 +113,17 @@ bool below_roundoff(double s, double ng2, double bn) {
 // whether x + step meets the level's own rows (C, l, u; may be null) and the frozen rows
 bool feasible_step(const Vec& step, const LevelData* lev, const Frozen& fr, const Vec& x) {
     const int n = static_cast<int>(x.size());
-    if (fr.m()) {
-        Vec lo, hi;
-        fr.relative(x, lo, hi);
-        for (int i = 0; i < fr.m(); ++i) {
-            const double gs = fr.gdot(i, step.data());
-            if (!(lo[i] <= gs && gs <= hi[i])) return false;
-        }
+    for (int i = 0; i < fr.m(); ++i) {
+        // the bounds of Frozen::relative, row by row (no storage)
+        const double gx = fr.gdot(i, x.data());
+        const double lo = std::min(fr.lo[i] - gx, -fr.beta[i]);
+        const double hi = std::max(fr.hi[i] - gx, fr.beta[i]);
+        const double gs = fr.gdot(i, step.data());
+        if (!(lo <= gs && gs <= hi)) return false;
     }
     if (lev != nullptr && lev->C.rows) {
-        Vec xn(n);
+        thread_local Vec xn;
+        xn.resize(n);
         for (int j = 0; j < n; ++j) xn[j] = x[j] + step[j];
         for (int i = 0; i < lev->C.rows; ++i) {
             const double cx = dot(lev->C.row(i), xn.data(), n);
@@ -360,23 +361,27 @@ CascadeResult hqp_cascade(const std::vector<LevelData>& levels, int n, const Cas
                 f[j] = -c[j];
             }
             for (int j = rho; j < r; ++j) h[j] = 0.0;
-            std::vector<Vec> rows;
+            // the QP's rows, filled in place (at most the frozen rows and the level's)
+            Mat Aq(fr.m() + mi, nv);
+            int nq = 0;
             Vec lo, hi;
+            lo.reserve(Aq.rows);
+            hi.reserve(Aq.rows);
             if (fr.m()) {
                 Vec lo_f, hi_f;
                 fr.relative(x, lo_f, hi_f);
                 const Vec bn = column_norms(B, r);
                 for (int i = 0; i < fr.m(); ++i) {
-                    Vec a(nv, 0.0);
+                    double* a = Aq.row(nq);
                     double na = 0.0;
                     const double ng = fr.sq_norm(i);
-                    fr.times(i, B, r, a.data());
+                    fr.times(i, B, r, a);
                     for (int j = 0; j < r; ++j) {
                         if (below_roundoff(a[j], ng, bn[j])) a[j] = 0.0;
                         na += a[j] * a[j];
                     }
                     if (std::sqrt(na) > 1e-12 * (1.0 + std::sqrt(ng))) {
-                        rows.push_back(std::move(a));
+                        ++nq;
                         lo.push_back(lo_f[i]);
                         hi.push_back(hi_f[i]);
                     }
@@ -385,17 +390,18 @@ CascadeResult hqp_cascade(const std::vector<LevelData>& levels, int n, const Cas
             Vec v0(nv, 0.0);
             const Vec Cx = matvec(lev.C, x.data());
             for (int i = 0; i < mi; ++i) {
-                Vec a(nv, 0.0);
-                row_times(lev.C.row(i), B, n, r, a.data());
+                double* a = Aq.row(nq);
+                std::fill(a, a + nv, 0.0);
+                row_times(lev.C.row(i), B, n, r, a);
                 a[r + i] = -1.0;
                 const double l_rel = lev.l[i] - Cx[i], u_rel = lev.u[i] - Cx[i];
-                rows.push_back(std::move(a));
+                ++nq;
                 lo.push_back(l_rel);
                 hi.push_back(u_rel);
                 v0[r + i] = -std::min(std::max(0.0, l_rel), u_rel);
             }
-            Mat Aq(static_cast<int>(rows.size()), nv);
-            for (int i = 0; i < Aq.rows; ++i) std::copy(rows[i].begin(), rows[i].end(), Aq.row(i));
+            Aq.rows = nq;
+            Aq.a.resize(static_cast<std::size_t>(nq) * nv);
             const QpResult qr = solve_qp(h, f, Aq, lo, hi, v0, opt.tolerance);
             ++res.qp_count;
             res.qp_iterations += qr.iterations;
@@ -461,26 +467,27 @@ CascadeResult hqp_cascade(const std::vector<LevelData>& levels, int n, const Cas
         } else {
             Vec lo_f, hi_f;
             fr.relative(x, lo_f, hi_f);
-            std::vector<Vec> rows;
+            Mat Aq(fr.m(), r);
+            int nq = 0;
             Vec lo, hi;
             const Vec zn = column_norms(Z, r);
             for (int i = 0; i < fr.m(); ++i) {
-                Vec a(r, 0.0);
+                double* a = Aq.row(nq);
                 double na = 0.0;
                 const double ng = fr.sq_norm(i);
-                fr.times(i, Z, r, a.data());
+                fr.times(i, Z, r, a);
                 for (int j = 0; j < r; ++j) {
                     if (below_roundoff(a[j], ng, zn[j])) a[j] = 0.0;
                     na += a[j] * a[j];
                 }
                 if (std::sqrt(na) > 1e-12 * (1.0 + std::sqrt(ng))) {
-                    rows.push_back(std::move(a));
+                    ++nq;
                     lo.push_back(lo_f[i]);
                     hi.push_back(hi_f[i]);
                 }
             }
-            Mat Aq(static_cast<int>(rows.size()), r);
-            for (int i = 0; i < Aq.rows; ++i) std::copy(rows[i].begin(), rows[i].end(), Aq.row(i));
+            Aq.rows = nq;
+            Aq.a.resize(static_cast<std::size_t>(nq) * r);
             const QpResult qr = solve_qp(Vec(r, 1.0), ztx, Aq, lo, hi, Vec(r, 0.0), opt.tolerance);
             ++res.qp_count;
             res.qp_iterations += qr.iterations;

@@ -29,6 +29,10 @@ struct Work {
     std::vector<int> perm;
     Vec cn, hv, z, u;
     std::vector<Vec> right;
+    // solve_qp: the scaled rows and the iteration state
+    Mat A;
+    Vec lo, hi, scale, sq, w, v, lamW, lam, r;
+    std::vector<int> keep, W, side;
 };
 
 Work& work() {
@@ -219,13 +223,19 @@ QpResult solve_qp(const Vec& h, const Vec& f, const Mat& A_in, const Vec& lo_in,
                   const Vec& hi_in, const Vec& v0, double tol) {
     const int nv = static_cast<int>(f.size());
     QpResult res;
+    Work& wk = work();
     // unit-norm rows, zero rows dropped
-    std::vector<int> keep;
+    std::vector<int>& keep = wk.keep;
+    keep.clear();
     for (int i = 0; i < A_in.rows; ++i)
         if (dot(A_in.row(i), A_in.row(i), nv) > 0.0) keep.push_back(i);
     const int m = static_cast<int>(keep.size());
-    Mat A(m, nv);
-    Vec lo(m), hi(m), scale(m);
+    Mat& A = wk.A;
+    shape(A, m, nv);
+    Vec &lo = wk.lo, &hi = wk.hi, &scale = wk.scale;
+    lo.resize(m);
+    hi.resize(m);
+    scale.resize(m);
     for (int k = 0; k < m; ++k) {
         const int i = keep[k];
         const double nr = std::sqrt(dot(A_in.row(i), A_in.row(i), nv));
@@ -242,25 +252,29 @@ QpResult solve_qp(const Vec& h, const Vec& f, const Mat& A_in, const Vec& lo_in,
             return res;
         }
     }
-    Vec sq(nv), w(nv);
+    Vec &sq = wk.sq, &w = wk.w;
+    sq.resize(nv);
+    w.resize(nv);
     double sqmax = 0.0;
     for (int j = 0; j < nv; ++j) {
         sq[j] = std::sqrt(h[j]);
         sqmax = std::max(sqmax, sq[j]);
     }
-    Vec v = v0;
+    Vec& v = wk.v;
+    v = v0;
     // working set: row index, side (+1 upper, -1 lower, 0 both bounds equal)
-    std::vector<int> W;
-    std::vector<int> side(m, 2);  // 2: not in W
+    std::vector<int>& W = wk.W;
+    W.clear();
+    std::vector<int>& side = wk.side;
+    side.assign(m, 2);  // 2: not in W
     for (int k = 0; k < m; ++k)
         if (lo[k] == hi[k]) {
             W.push_back(k);
             side[k] = 0;
         }
     const int max_iter = 20 * (m + nv) + 100;
-    Work& wk = work();
     const Mat& R = wk.X;
-    Vec lamW;
+    Vec& lamW = wk.lamW;
     auto factor = [&](int& rank) {
         qr_columns(A, W, nv, wk);
         rank = 0;
@@ -384,10 +398,12 @@ QpResult solve_qp(const Vec& h, const Vec& f, const Mat& A_in, const Vec& lo_in,
         return res;
     }
     // KKT certificate on the scaled problem: stationarity, feasibility, signs, complementarity
-    Vec lam(m, 0.0);
+    Vec& lam = wk.lam;
+    zeros(lam, m);
     for (std::size_t i = 0; i < W.size(); ++i) lam[W[i]] = lamW[i];
     double gmax = 1.0;
-    Vec r(nv);
+    Vec& r = wk.r;
+    r.resize(nv);
     for (int j = 0; j < nv; ++j) {
         r[j] = h[j] * v[j] + f[j];
         gmax = std::max(gmax, std::fabs(r[j]));
