@@ -40,6 +40,7 @@ from dexik.tasks.regularization import RegularizationTask
 from dexik.trajectory import Line, Pause, Trajectory
 from kin_helpers import planar_surfaces, random_grasp
 
+ROOT = Path(__file__).resolve().parents[2]
 pytestmark = pytest.mark.skipif(not compiled.available(), reason="dexik._core is not built")
 
 
@@ -446,6 +447,39 @@ def test_set_target_and_rebinding_are_seen() -> None:
         r.tasks for r in b.levels
     ]
     _assert_same_step(a, b)
+
+
+@pytest.mark.parametrize("config", ["configs/bar_hqp.yaml", "configs/allegro_hqp.yaml"])
+def test_the_task_counters_stand_for_the_watched_attributes(config: str) -> None:
+    """While no covered attribute is assigned on any task, ``changed()`` is one integer
+    comparison; an assignment anywhere makes it compare the watched attributes again (an
+    unrelated task or the same object: no rebuild); a watched attribute replaced: a rebuild."""
+    from dexik.api import load
+    from dexik.tasks import task as task_module
+
+    exp = load(ROOT / config)
+    ctrl = exp.controller
+    ctrl.step(exp.x0, 0.0, exp.dt)
+    step = ctrl._fused
+    assert step is not None and step._counted and not step.changed()
+    before = task_module.BUILD_GENERATION[0]
+    other = PostureTask([ctrl.model.variable_names[0]], gain=1.0)  # of no stack here
+    other.weight = 2.0
+    watched = next(o for o, a, _ in step._watch if a == "weight")
+    watched.gain = watched.gain  # the same object again
+    assert task_module.BUILD_GENERATION[0] > before
+    assert not step.changed()
+    ctrl.step(exp.x0, 0.0, exp.dt)
+    assert ctrl._fused is step
+    watched.weight = 3.0
+    assert step.changed()
+    ctrl.step(exp.x0, 0.0, exp.dt)
+    assert ctrl._fused is not step and not ctrl._fused.changed()
+    step = ctrl._fused
+    step._counted = False  # an attribute the counters do not cover: compared every step
+    assert not step.changed()
+    object.__setattr__(watched, "weight", 4.0)  # no counter moves
+    assert step.changed()
 
 
 def _user_tasks(model: GraspModel) -> list:

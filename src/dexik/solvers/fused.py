@@ -68,7 +68,15 @@ from dexik.tasks.posture import PostureTask
 from dexik.tasks.rate_bounds import RateBoundsTask
 from dexik.tasks.regularization import RegularizationTask
 from dexik.tasks.rows import LevelRows, TaskRows
-from dexik.tasks.task import FunctionTask, Task, TaskContext
+from dexik.tasks.task import (
+    BUILD_ATTRIBUTES,
+    BUILD_GENERATION,
+    TARGET_ATTRIBUTES,
+    TARGET_GENERATION,
+    FunctionTask,
+    Task,
+    TaskContext,
+)
 
 logger = logging.getLogger(__name__)
 
@@ -384,9 +392,7 @@ class FusedStep:
             and i not in outside
         ]
         self._zeros3 = np.zeros(3)
-        self._watch_objs = [o for o, _, _ in self._watch]
-        self._watch_names = [a for _, a, _ in self._watch]
-        self._watch_vals = [v for _, _, v in self._watch]
+        self._columns_of_watch()
         self.reason = ""
         #: set when an external task's rows changed shape or kind: the plan is built again
         self.stale = False
@@ -400,13 +406,34 @@ class FusedStep:
         )
         self._record_slots = layout[1]
 
+    def _columns_of_watch(self) -> None:
+        """The watched (object, attribute, value) triples as three columns for :meth:`changed`,
+        and whether the task counters cover all of them."""
+        self._watch_objs = [o for o, _, _ in self._watch]
+        self._watch_names = [a for _, a, _ in self._watch]
+        self._watch_vals = [v for _, _, v in self._watch]
+        counted = BUILD_ATTRIBUTES | TARGET_ATTRIBUTES
+        self._counted = all(isinstance(o, Task) and a in counted for o, a, _ in self._watch)
+        self._generation = BUILD_GENERATION[0] + TARGET_GENERATION[0]
+
     # ---------------------------------------------------------------------------------------
     def changed(self) -> bool:
-        """Whether a watched task attribute changed since the plan was built (rebuild it)."""
+        """Whether a watched task attribute changed since the plan was built (rebuild it).
+
+        While no attribute the task counters cover (:data:`~dexik.tasks.task.BUILD_ATTRIBUTES`,
+        :data:`~dexik.tasks.task.TARGET_ATTRIBUTES`) was assigned on any task, one integer
+        comparison; otherwise (or when a watched attribute is not covered) the watched
+        attributes compared by identity."""
+        if self.stale:
+            return True
+        generation = BUILD_GENERATION[0] + TARGET_GENERATION[0]
+        if self._counted and generation == self._generation:
+            return False
         # one pass in C: map(getattr) over the watched objects, compared by identity
-        return self.stale or not all(
-            map(is_, map(getattr, self._watch_objs, self._watch_names), self._watch_vals)
-        )
+        if all(map(is_, map(getattr, self._watch_objs, self._watch_names), self._watch_vals)):
+            self._generation = generation
+            return False
+        return True
 
     def step(self, x: FloatArray, t: float, dt: float, commit: bool) -> FusedStepResult | None:
         """The step at state ``x``, time ``t``; None where the Python path must take it

@@ -188,9 +188,7 @@ class CompiledGraspStep(FusedStep):
         ]
         self._zeros12 = np.zeros(12)
         self._zeros6 = np.zeros(6)
-        self._watch_objs = [o for o, _, _ in self._watch]
-        self._watch_names = [a for _, a, _ in self._watch]
-        self._watch_vals = [v for _, _, v in self._watch]
+        self._columns_of_watch()
         self.reason = ""
         self.stale = False
         self.last_external = {}

@@ -54,24 +54,34 @@ class TaskContext:
 
 
 #: Attributes a compiled step reads once, when it is built (gain, weight, mode, bounds, frame,
-#: the variables bound): assigning (or deleting) one on any task bumps ``BUILD_GENERATION[0]``,
-#: and a compiled step built at another generation is built again
-#: (:meth:`dexik.solvers.freehand_compiled.CompiledFreeHandStep.changed`). One counter for all
-#: tasks: a compiled step checks one integer per step instead of every watched attribute.
+#: the variables bound, the rows a task fixed when it was bound): assigning (or deleting) one on
+#: any task bumps ``BUILD_GENERATION[0]``, and a compiled step that sees another generation
+#: compares its watched attributes again
+#: (:meth:`dexik.solvers.freehand_compiled.CompiledFreeHandStep.changed`,
+#: :meth:`dexik.solvers.fused.FusedStep.changed`). One counter for all tasks: a compiled step
+#: checks one integer per step instead of every watched attribute.
 BUILD_ATTRIBUTES = frozenset(
     {
         "mode",
         "gain",
+        "gain_input",
         "threshold",
         "weight",
         "lower",
         "upper",
         "gamma",
         "frame",
+        "absolute",
+        "K",
         "_idx",
         "_index",
         "_bounds",
         "_lower",
+        "_S",
+        "_J",
+        "_J_pos",
+        "_blocks",
+        "_rows",
     }
 )
 #: The targets a compiled step reads at every step (``set_target``): assigning one bumps
