@@ -11,7 +11,8 @@ too). Layers, bottom first; a module may import its own layer and the layers bel
 3. ``solvers``: CLIK and the HQP over rows
 4. ``simulate``, ``diagnostics``: the time loop and what it reports about a grasp
 5. ``experiment``, ``plots``, ``figure_files``: a run and its figures (plots beside experiment:
-   the experiment draws its figures; plots reads time histories, tasks and trajectories)
+   the experiment draws its figures; plots reads time histories, tasks and trajectories);
+   ``plot_canvas``, the Agg canvas the figures are drawn on
 6. ``config``, ``study``: YAML files into experiments; parameter studies over them
 7. ``api``, ``cli``, ``bench``, the package ``dexik`` itself: what users call
 
@@ -33,7 +34,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("dexik.tasks",),
     ("dexik.solvers",),
     ("dexik.simulate", "dexik.diagnostics"),
-    ("dexik.experiment", "dexik.plots", "dexik.figure_files"),
+    ("dexik.experiment", "dexik.plots", "dexik.figure_files", "dexik.plot_canvas"),
     ("dexik.config", "dexik.study"),
     ("dexik.api", "dexik.cli", "dexik.bench", "dexik"),
 )

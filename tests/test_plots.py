@@ -374,3 +374,49 @@ def test_surface_wireframe_of_bounded_and_unbounded_charts() -> None:
     assert np.allclose(pts[:, 2], 0.0)
     assert pts[:, 0].min() == pytest.approx(-1.0) and pts[:, 1].max() == pytest.approx(2.0)
     assert plots.surface_wireframe(Plane()) == []  # unbounded: nothing to draw
+
+
+def test_spatial_snapshot_artists_follow_the_geometry() -> None:
+    """The 3-D snapshot's collections (the object frame's axes, the wireframe) are moved to a
+    new state, and a blitted GIF frame draws them: a frame with the collections differs from one
+    drawn without them, and frames of two object poses differ."""
+    model, x0 = random_grasp(
+        np.random.default_rng(7),
+        planar=False,
+        surface=Sphere(0.4, (0.1, 0.0, -0.1)),
+        kinds=["point", "hard"],
+    )
+    wire = plots.object_wireframe(model)
+    assert len(wire) == len(plots.surface_wireframe(model.contacts[0].surface))  # one surface
+    x1 = x0 + 0.2
+    geo0, geo1 = plots.hand_geometry(model, x0), plots.hand_geometry(model, x1, wireframe=wire)
+    for a, b in zip(plots.hand_geometry(model, x1).wireframe, geo1.wireframe, strict=True):
+        np.testing.assert_allclose(a, b, atol=1e-15)
+    fig = plots._new_figure(4.0, 4.0, 72)
+    ax = fig.add_subplot(projection="3d")
+    lims = plots._cube_limits(np.vstack([geo0.points(), geo1.points()]))
+    ax.set_xlim(*lims[0])
+    ax.set_ylim(*lims[1])
+    ax.set_zlim(*lims[2])
+    artists = plots._draw_spatial(ax, geo0, 1.0)
+    plots._update_spatial(artists, geo1, 1.0)
+    assert artists.wire is not None
+    np.testing.assert_allclose(np.vstack(artists.wire._segments3d), np.vstack(geo1.wireframe))
+    frame = np.asarray(artists.frame._segments3d)
+    np.testing.assert_allclose(frame[:, 0], np.tile(geo1.object_origin, (3, 1)))
+    np.testing.assert_allclose(frame[:, 1] - frame[:, 0], 0.15 * geo1.object_rotation.T)
+
+    def frames(moving: list[object], geos: list[plots.HandGeometry]) -> list[np.ndarray]:
+        writer = plots._BlitPillowWriter(fps=4, artists=moving)
+        writer.setup(fig, "unused.gif", 72)
+        for geo in geos:
+            plots._update_spatial(artists, geo, 1.0)
+            writer.grab_frame()
+        return [np.asarray(f.convert("RGB")) for f in writer._frames]
+
+    with_all = frames(artists.moving(), [geo0, geo1])
+    without = frames(
+        [a for a in artists.moving() if a not in (artists.frame, artists.wire)], [geo0]
+    )
+    assert not np.array_equal(with_all[0], without[0])  # the collections are drawn
+    assert not np.array_equal(with_all[0], with_all[1])  # and moved

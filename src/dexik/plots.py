@@ -37,10 +37,12 @@ by matplotlib's ``PillowWriter``.
 
 from __future__ import annotations
 
+import gc
 import logging
 import math
 import re
-from collections.abc import Callable, Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, cast
@@ -49,6 +51,8 @@ import numpy as np
 from matplotlib.animation import PillowWriter
 from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.collections import Collection
+from matplotlib.colors import to_rgba
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Polygon
@@ -60,6 +64,7 @@ from dexik._types import FloatArray
 from dexik.exceptions import ModelError
 from dexik.kinematics.grasp import GraspModel
 from dexik.kinematics.surface import PlanarCircle, PlanarLine, Plane, Sphere, Surface
+from dexik.plot_canvas import new_figure as new_canvas_figure
 from dexik.simulate import TimeHistory
 from dexik.tasks.activation import Constant, GainLaw, Saturating
 from dexik.tasks.task import FunctionTask
@@ -88,6 +93,7 @@ __all__ = [
     "hand_geometry",
     "object_outline",
     "object_path",
+    "object_wireframe",
     "plot_comparison",
     "plot_run",
     "write_motion_gif",
@@ -227,10 +233,10 @@ def _layout(
     )
 
 
-def _new_figure(width: float, height: float) -> Figure:
-    fig = Figure(figsize=(width, height), dpi=DPI)
-    FigureCanvasAgg(fig)
-    return fig
+def _new_figure(width: float, height: float, dpi: float = DPI) -> Figure:
+    """A figure on the Agg canvas that keeps the layout of every text string drawn
+    (:mod:`dexik.plot_canvas`: the same tick labels are laid out once for all the figures)."""
+    return new_canvas_figure(width, height, dpi)
 
 
 def _convex_hull(points: FloatArray) -> FloatArray:
@@ -359,12 +365,33 @@ def _object_pose_through(
     return np.asarray(cs.o_o, dtype=float), np.asarray(cs.R_o, dtype=float)
 
 
+def object_wireframe(model: GraspModel) -> list[FloatArray]:
+    """The polylines (k, 3) of every distinct contact surface of a spatial model in the object
+    frame (:func:`surface_wireframe`), what :func:`hand_geometry` places at the object pose;
+    computed once for all the snapshots and frames of a run (sampling a sphere's wireframe
+    point by point cost 7 ms a state, a third of the 3-D GIF's time)."""
+    seen: set[int] = set()
+    wire: list[FloatArray] = []
+    for c in model.contacts:
+        if id(c.surface) in seen:
+            continue
+        seen.add(id(c.surface))
+        wire += surface_wireframe(c.surface)
+    return wire
+
+
 def hand_geometry(
-    model: GraspModel, x: FloatArray, *, outline: FloatArray | None = None
+    model: GraspModel,
+    x: FloatArray,
+    *,
+    outline: FloatArray | None = None,
+    wireframe: Sequence[FloatArray] | None = None,
 ) -> HandGeometry:
     """The geometry of a snapshot at state ``x`` (see :class:`HandGeometry`).
 
     ``outline`` (planar): the object outline in the object frame, default :func:`object_outline`.
+    ``wireframe`` (spatial): the object's polylines in the object frame, default
+    :func:`object_wireframe`.
     """
     x = model.check_x(x)
     kin = model.hand.forward(x[: model.n_joints])
@@ -389,12 +416,8 @@ def hand_geometry(
         shape = object_outline(model) if outline is None else np.asarray(outline, dtype=float)
         placed = None if shape is None else shape @ R.T + origin
     else:
-        seen: set[int] = set()
-        for c in model.contacts:
-            if id(c.surface) in seen:
-                continue
-            seen.add(id(c.surface))
-            wire += [line @ R.T + origin for line in surface_wireframe(c.surface)]
+        local = object_wireframe(model) if wireframe is None else wireframe
+        wire = [line @ R.T + origin for line in local]
     return HandGeometry(
         links=links,
         link_names=names,
@@ -614,10 +637,42 @@ def _cube_limits(points: FloatArray) -> list[tuple[float, float]]:
 
 
 def _save(fig: Figure, path: Path, written: list[Path]) -> None:
+    """Write ``fig`` as a PNG at :data:`DPI`, its time series thinned (:func:`_thin_lines`).
+
+    A figure of :func:`_new_figure` (opaque, at :data:`DPI`) is drawn once on its canvas and
+    its pixels are written as RGB by Pillow: matplotlib's ``savefig`` writes RGBA, whose
+    all-opaque alpha channel costs a quarter of the zlib time for nothing."""
     _thin_lines(fig)
-    fig.savefig(path, dpi=DPI, pil_kwargs={"compress_level": PNG_COMPRESSION})
+    canvas = fig.canvas
+    opaque = to_rgba(fig.get_facecolor())[3] == 1.0
+    if isinstance(canvas, FigureCanvasAgg) and fig.dpi == DPI and opaque:
+        canvas.draw()
+        size = canvas.get_width_height(physical=True)
+        rgba = Image.frombuffer("RGBA", size, canvas.buffer_rgba(), "raw", "RGBA", 0, 1)
+        rgba.convert("RGB").save(path, format="png", compress_level=PNG_COMPRESSION, dpi=(DPI, DPI))
+    else:
+        fig.savefig(path, dpi=DPI, pil_kwargs={"compress_level": PNG_COMPRESSION})
     written.append(path)
     log.info("wrote %s", path)
+
+
+@contextmanager
+def _one_collection() -> Iterator[None]:
+    """Python's cyclic garbage collector paused while figures are drawn, then one collection of
+    the youngest generation, which holds every object made meanwhile (the figures' reference
+    cycles are freed there). matplotlib makes some 10^5 objects for a run's figures; the
+    collector, run every 700 allocations, went through them and through every older object
+    again and again: about a tenth of the drawing time. Nothing changes if the collector was
+    already off."""
+    if not gc.isenabled():
+        yield
+        return
+    gc.disable()
+    try:
+        yield
+    finally:
+        gc.enable()
+        gc.collect(0)
 
 
 def _nearest_index(times: FloatArray, t: float) -> int:
@@ -654,43 +709,83 @@ def _draw_planar(
     return lines, tips, patch
 
 
-def _draw_spatial(ax: Any, geo: HandGeometry, scale: float) -> list[Any]:
-    artists = []
-    for k, (pts, name) in enumerate(zip(geo.links, geo.link_names, strict=True)):
-        (line,) = ax.plot(
-            pts[:, 0], pts[:, 1], pts[:, 2], "-o", color=_finger_color(k), lw=2, ms=3, label=name
-        )
-        artists.append(line)
-    (tips,) = ax.plot(
-        geo.tips[:, 0], geo.tips[:, 1], geo.tips[:, 2], "o", mfc="white", mec="k", ls="none"
+def _line3d(ax: Any, pts: FloatArray, **kwargs: Any) -> Any:
+    """A 3-D line through the rows of ``pts`` (k, 3) added to ``ax`` without rescaling it (what
+    ``Axes3D.plot`` does after each line)."""
+    from mpl_toolkits.mplot3d.art3d import Line3D
+
+    artist = Line3D(pts[:, 0], pts[:, 1], pts[:, 2], **kwargs)
+    ax.add_line(artist)
+    return artist
+
+
+@dataclass
+class _SpatialArtists:
+    """The artists of one 3-D snapshot (:func:`_draw_spatial`): a line per finger (the legend's
+    handles), the fingertips, the object origin, and two collections: the object frame's three
+    axes and the object's wireframe (one artist each instead of a line per axis and per wire:
+    a 3-D line costs its projection and draw, about 0.5 ms, however few points it has)."""
+
+    links: list[Any]
+    tips: Any
+    origin: Any
+    frame: Any
+    wire: Any | None
+
+    def moving(self) -> list[Any]:
+        """Every artist that a GIF frame redraws, in drawing order."""
+        out = [*self.links, self.tips, self.origin, self.frame]
+        return out if self.wire is None else [*out, self.wire]
+
+
+def _frame_segments(geo: HandGeometry, scale: float) -> FloatArray:
+    """The object frame's axes as three segments (3, 2, 3), of length 0.15 ``scale``."""
+    o = geo.object_origin
+    ends = o + 0.15 * scale * geo.object_rotation.T
+    return np.stack([np.broadcast_to(o, (3, 3)), ends], axis=1)
+
+
+def _draw_spatial(ax: Any, geo: HandGeometry, scale: float) -> _SpatialArtists:
+    """Draw a 3-D snapshot into ``ax`` without autoscaling (the callers set the limits): lines
+    added with ``add_line`` and collections with ``autolim=False``, since every ``Axes3D.plot``
+    call rescales the three axes (a third of the 3-D snapshots' time)."""
+    from mpl_toolkits.mplot3d.art3d import Line3DCollection
+
+    def line(pts: FloatArray, **kw: Any) -> Any:
+        return _line3d(ax, pts, **kw)
+
+    links = [
+        line(pts, color=_finger_color(k), lw=2, marker="o", ms=3, label=name)
+        for k, (pts, name) in enumerate(zip(geo.links, geo.link_names, strict=True))
+    ]
+    tips = line(geo.tips, marker="o", mfc="white", mec="k", ls="none")
+    origin = line(
+        geo.object_origin.reshape(1, 3),
+        marker="*",
+        color="k",
+        ms=10,
+        ls="none",
+        label="object origin",
     )
-    artists.append(tips)
-    o = geo.object_origin
-    (origin,) = ax.plot([o[0]], [o[1]], [o[2]], "*", color="k", ms=10, label="object origin")
-    artists.append(origin)
-    for k, color in enumerate(("r", "g", "b")):
-        end = o + 0.15 * scale * geo.object_rotation[:, k]
-        (axis,) = ax.plot([o[0], end[0]], [o[1], end[1]], [o[2], end[2]], color=color, lw=1.5)
-        artists.append(axis)
-    for line in geo.wireframe:  # last: the callers take the legend from the first artists
-        (w,) = ax.plot(line[:, 0], line[:, 1], line[:, 2], color="0.6", lw=0.6, alpha=0.7)
-        artists.append(w)
-    return artists
+    frame = Line3DCollection(list(_frame_segments(geo, scale)), colors=["r", "g", "b"], lw=1.5)
+    ax.add_collection3d(frame, autolim=False)
+    wire = None
+    if geo.wireframe:
+        wire = Line3DCollection(list(geo.wireframe), colors="0.6", lw=0.6, alpha=0.7)
+        ax.add_collection3d(wire, autolim=False)
+    return _SpatialArtists(links, tips, origin, frame, wire)
 
 
-def _update_spatial(artists: Sequence[Any], geo: HandGeometry, scale: float) -> None:
-    """Move the artists of :func:`_draw_spatial` (same order) to the geometry ``geo``."""
-    it = iter(artists)
-    for pts in geo.links:
-        next(it).set_data_3d(pts[:, 0], pts[:, 1], pts[:, 2])
-    next(it).set_data_3d(geo.tips[:, 0], geo.tips[:, 1], geo.tips[:, 2])
+def _update_spatial(artists: _SpatialArtists, geo: HandGeometry, scale: float) -> None:
+    """Move the artists of :func:`_draw_spatial` to the geometry ``geo``."""
+    for artist, pts in zip(artists.links, geo.links, strict=True):
+        artist.set_data_3d(pts[:, 0], pts[:, 1], pts[:, 2])
+    artists.tips.set_data_3d(geo.tips[:, 0], geo.tips[:, 1], geo.tips[:, 2])
     o = geo.object_origin
-    next(it).set_data_3d([o[0]], [o[1]], [o[2]])
-    for k in range(3):
-        end = o + 0.15 * scale * geo.object_rotation[:, k]
-        next(it).set_data_3d([o[0], end[0]], [o[1], end[1]], [o[2], end[2]])
-    for line in geo.wireframe:
-        next(it).set_data_3d(line[:, 0], line[:, 1], line[:, 2])
+    artists.origin.set_data_3d([o[0]], [o[1]], [o[2]])
+    artists.frame.set_segments(list(_frame_segments(geo, scale)))
+    if artists.wire is not None:
+        artists.wire.set_segments(list(geo.wireframe))
 
 
 def _default_snapshot_times(history: TimeHistory, count: int = 6) -> list[float]:
@@ -717,7 +812,8 @@ def figure_snapshots(
         log.info("fig3: skipped, the history has no states")
         return None
     idx = [_nearest_index(history.time, t) for t in times]
-    geos = [hand_geometry(model, history.states[k], outline=outline) for k in idx]
+    wire = None if model.planar else object_wireframe(model)
+    geos = [hand_geometry(model, history.states[k], outline=outline, wireframe=wire) for k in idx]
     if path is None:
         path = object_path(history, model)
     t_path, p_path = path
@@ -761,10 +857,10 @@ def figure_snapshots(
         for j, (k, geo) in enumerate(zip(idx, geos, strict=True)):
             ax3 = fig.add_subplot(nrows, ncols, j + 1, projection="3d")
             if desired is not None:
-                ax3.plot(desired[:, 0], desired[:, 1], desired[:, 2], "--", color="0.55", lw=1)
+                _line3d(ax3, desired, ls="--", color="0.55", lw=1)
             artists = _draw_spatial(ax3, geo, scale)
             if j == 0:
-                handles.extend(artists[: len(geo.links) + 2])
+                handles.extend([*artists.links, artists.tips, artists.origin])
             ax3.set_xlim(*lims[0])
             ax3.set_ylim(*lims[1])
             ax3.set_zlim(*lims[2])
@@ -1065,9 +1161,14 @@ class _BlitPillowWriter(PillowWriter):
         canvas = cast(FigureCanvasAgg, self.fig.canvas)  # attached in setup()
         canvas.restore_region(self._background)
         for artist in self._artists:
+            if isinstance(artist, Collection) and hasattr(artist, "do_3d_projection"):
+                # a 3-D collection is projected by its axes' draw, which blitting skips
+                artist.do_3d_projection()
             artist.axes.draw_artist(artist)
-        rgba = np.asarray(canvas.buffer_rgba())
-        frame = Image.fromarray(rgba[..., :3].copy(), mode="RGB")
+        width, height = canvas.get_width_height()
+        frame = Image.frombuffer(
+            "RGBA", (width, height), canvas.buffer_rgba(), "raw", "RGBA", 0, 1
+        ).convert("RGB")
         if self._clock is not None:
             self._clock.draw(frame, self.clock_text)
         # one palette for the whole GIF, from the first frame (every moving artist is in it):
@@ -1078,6 +1179,7 @@ class _BlitPillowWriter(PillowWriter):
         self._frames.append(frame.quantize(palette=self._palette, dither=Image.Dither.NONE))
 
 
+@_one_collection()
 def write_motion_gif(
     history: TimeHistory,
     model: GraspModel,
@@ -1102,7 +1204,8 @@ def write_motion_gif(
         log.info("motion.gif: skipped, the history has no states")
         return None
     idx = _subsample(history.steps, max(2, int(max_frames)))
-    geos = [hand_geometry(model, history.states[k], outline=outline) for k in idx]
+    wire = None if model.planar else object_wireframe(model)
+    geos = [hand_geometry(model, history.states[k], outline=outline, wireframe=wire) for k in idx]
     t_path, p_path = object_path(history, model) if path is None else path
     out_file = Path(out)
     desired = None if trajectory is None else desired_path(trajectory, t_path)
@@ -1111,8 +1214,7 @@ def write_motion_gif(
     if desired is not None:
         extent.append(desired[:, :d])
     pts = np.vstack(extent)
-    fig = Figure(figsize=(6.0, 5.0), dpi=dpi)
-    FigureCanvasAgg(fig)
+    fig = _new_figure(6.0, 5.0, dpi)
     if model.planar:
         ax = fig.add_subplot()
         (xlim, ylim) = _limits(pts)
@@ -1151,7 +1253,7 @@ def write_motion_gif(
         lims = _cube_limits(pts)
         scale = lims[0][1] - lims[0][0]
         if desired is not None:
-            ax3.plot(desired[:, 0], desired[:, 1], desired[:, 2], "--", color="0.55")
+            _line3d(ax3, desired, ls="--", color="0.55")
         artists = _draw_spatial(ax3, geos[0], scale)
         ax3.set_xlim(*lims[0])
         ax3.set_ylim(*lims[1])
@@ -1161,7 +1263,7 @@ def write_motion_gif(
         ax3.set_ylabel("y [m]")
         ax3.set_zlabel("z [m]")
         ax3.set_title(_title("motion", label))
-        writer = _BlitPillowWriter(fps=fps, artists=artists, clock=_FrameClock(ax3))
+        writer = _BlitPillowWriter(fps=fps, artists=artists.moving(), clock=_FrameClock(ax3))
         with writer.saving(fig, str(out_file), dpi):
             for j, (k, geo) in enumerate(zip(idx, geos, strict=True)):
                 _update_spatial(artists, geo, scale)
@@ -1173,6 +1275,7 @@ def write_motion_gif(
     return out_file
 
 
+@_one_collection()
 def plot_run(
     history: TimeHistory,
     model: GraspModel,
@@ -1515,6 +1618,7 @@ def _figure_compare_path(
     return fig
 
 
+@_one_collection()
 def plot_comparison(
     histories: Mapping[str, TimeHistory],
     out_dir: str | Path,
