@@ -3,10 +3,14 @@ draws, in one figure and across figures."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
+import matplotlib.image as mpimg
 import numpy as np
 import pytest
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
+from PIL import Image
 
 from dexik import plot_canvas
 
@@ -70,3 +74,16 @@ def test_the_cache_is_bounded(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setattr(plot_canvas, "MAX_ENTRIES", 5)
     _draw(_figure(plot_canvas.CachingCanvasAgg, "bounded"))
     assert all(0 < n <= 5 for n in plot_canvas.cache_sizes())
+
+
+def test_write_png_reads_back_as_the_canvas(tmp_path: Path) -> None:
+    fig = _figure(plot_canvas.CachingCanvasAgg, "png")
+    rgba = _draw(fig)
+    plot_canvas.write_png(tmp_path / "f.png", rgba, 110)
+    with Image.open(tmp_path / "f.png") as im:
+        assert im.format == "PNG" and im.mode == "RGB" and im.size == fig.canvas.get_width_height()
+        assert im.info["dpi"] == pytest.approx((110, 110), abs=0.01)
+        np.testing.assert_array_equal(np.asarray(im), rgba[..., :3])
+    np.testing.assert_array_equal(mpimg.imread(tmp_path / "f.png")[..., :3] * 255, rgba[..., :3])
+    with pytest.raises(ValueError, match="expected an"):
+        plot_canvas.write_png(tmp_path / "g.png", rgba[..., :3], 110)

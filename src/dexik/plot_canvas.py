@@ -16,13 +16,23 @@ Mathtext and TeX strings are never cached.
 
 from __future__ import annotations
 
+import struct
+import zlib
+from pathlib import Path
 from typing import Any
 
+import numpy as np
 from matplotlib.backends import backend_agg
 from matplotlib.backends.backend_agg import FigureCanvasAgg, RendererAgg
 from matplotlib.figure import Figure
 
-__all__ = ["TEXT_CACHE_SUPPORTED", "CachingCanvasAgg", "TextCachingRenderer", "new_figure"]
+__all__ = [
+    "TEXT_CACHE_SUPPORTED",
+    "CachingCanvasAgg",
+    "TextCachingRenderer",
+    "new_figure",
+    "write_png",
+]
 
 #: whether this matplotlib has the renderer internals the text cache draws through
 TEXT_CACHE_SUPPORTED: bool = all(
@@ -43,9 +53,10 @@ def cache_sizes() -> tuple[int, int]:
 
 
 def clear_cache() -> None:
-    """Empty both caches."""
+    """Empty the caches."""
     _layouts.clear()
     _metrics.clear()
+    _heights.clear()
 
 
 class TextCachingRenderer(RendererAgg):
@@ -101,11 +112,42 @@ class TextCachingRenderer(RendererAgg):
             _store(_metrics, key, extent)
         return extent
 
+    def _get_font_height_metrics(self, prop: Any) -> tuple[float | None, float | None, float]:
+        """The font's ascent, descent and line gap, which matplotlib >= 3.11 asks the renderer
+        for before it lays out any text (and else reads from the font's tables itself, for
+        every text at every draw: 0.2 ms each)."""
+        size = prop.get_size_in_points()
+        font = self._prepare_font(prop)
+        key = (font, size, self.dpi)
+        if key not in _heights:
+            _store(_heights, key, _font_height(font, size, self.dpi))
+        height = _heights[key]
+        return (None, None, 0.0) if height is None else height
+
+
+def _font_height(font: Any, size: float, dpi: float) -> tuple[float, float, float] | None:
+    """``(ascent, descent, line gap)`` in pixels of ``font`` at ``size`` points and ``dpi``, from
+    its OS/2 table, else its hhea table, as ``matplotlib.text.Text`` reads them (None: no
+    table)."""
+    for table_name, gap_key, ascent_key, descent_key in (
+        ("OS/2", "sTypoLineGap", "sTypoAscender", "sTypoDescender"),
+        ("hhea", "lineGap", "ascent", "descent"),
+    ):
+        table = font.get_sfnt_table(table_name)
+        if table is None:
+            continue
+        scale = 1 / font.get_sfnt_table("head")["unitsPerEm"] * size * dpi / 72
+        return (table[ascent_key] * scale, -table[descent_key] * scale, table[gap_key] * scale)
+    return None
+
 
 def _hashable(value: Any) -> Any:
     if isinstance(value, list):
         return tuple(_hashable(v) for v in value)
     return value
+
+
+_heights: dict[tuple[Any, ...], tuple[float, float, float] | None] = {}
 
 
 def _store(cache: dict[tuple[Any, ...], Any], key: tuple[Any, ...], value: Any) -> None:
@@ -134,3 +176,36 @@ def new_figure(width: float, height: float, dpi: float) -> Figure:
     fig = Figure(figsize=(width, height), dpi=dpi)
     CachingCanvasAgg(fig)
     return fig
+
+
+def _chunk(kind: bytes, data: bytes) -> bytes:
+    return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data))
+
+
+def write_png(path: str | Path, rgba: Any, dpi: float, level: int = 1) -> None:
+    """Write the RGB channels of an opaque ``(h, w, 4)`` uint8 image (a canvas's
+    ``buffer_rgba()``) as a PNG: 8-bit truecolour, every row unfiltered, zlib at ``level``, the
+    resolution ``dpi`` in a pHYs chunk (PNG specification, ISO/IEC 15948).
+
+    Pillow tries the five PNG row filters on every row and keeps the best: two thirds of its
+    time for a figure (13 ms of 19 ms for an 880 x 440 one), for files about 5 % smaller than
+    unfiltered rows give on plots, which are mostly flat colour. The alpha channel is dropped:
+    the figures are opaque."""
+    pixels = np.asarray(rgba)
+    if pixels.ndim != 3 or pixels.shape[2] != 4 or pixels.dtype != np.uint8:
+        raise ValueError(f"write_png: expected an (h, w, 4) uint8 image, got {pixels.shape}")
+    h, w = pixels.shape[:2]
+    rows = np.empty((h, 1 + 3 * w), dtype=np.uint8)
+    rows[:, 0] = 0  # filter type 0 (None) for every row
+    rows[:, 1:].reshape(h, w, 3)[...] = pixels[..., :3]
+    per_metre = round(dpi / 0.0254)
+    data = b"".join(
+        (
+            b"\x89PNG\r\n\x1a\n",
+            _chunk(b"IHDR", struct.pack(">IIBBBBB", w, h, 8, 2, 0, 0, 0)),
+            _chunk(b"pHYs", struct.pack(">IIB", per_metre, per_metre, 1)),
+            _chunk(b"IDAT", zlib.compress(rows.data, level)),
+            _chunk(b"IEND", b""),
+        )
+    )
+    Path(path).write_bytes(data)

@@ -65,6 +65,7 @@ from dexik.exceptions import ModelError
 from dexik.kinematics.grasp import GraspModel
 from dexik.kinematics.surface import PlanarCircle, PlanarLine, Plane, Sphere, Surface
 from dexik.plot_canvas import new_figure as new_canvas_figure
+from dexik.plot_canvas import write_png
 from dexik.simulate import TimeHistory
 from dexik.tasks.activation import Constant, GainLaw, Saturating
 from dexik.tasks.task import FunctionTask
@@ -640,16 +641,14 @@ def _save(fig: Figure, path: Path, written: list[Path]) -> None:
     """Write ``fig`` as a PNG at :data:`DPI`, its time series thinned (:func:`_thin_lines`).
 
     A figure of :func:`_new_figure` (opaque, at :data:`DPI`) is drawn once on its canvas and
-    its pixels are written as RGB by Pillow: matplotlib's ``savefig`` writes RGBA, whose
-    all-opaque alpha channel costs a quarter of the zlib time for nothing."""
+    its pixels are written by :func:`dexik.plot_canvas.write_png` (RGB, rows unfiltered): a
+    third of the time of ``savefig``, which has Pillow write RGBA with adaptive row filters."""
     _thin_lines(fig)
     canvas = fig.canvas
     opaque = to_rgba(fig.get_facecolor())[3] == 1.0
     if isinstance(canvas, FigureCanvasAgg) and fig.dpi == DPI and opaque:
         canvas.draw()
-        size = canvas.get_width_height(physical=True)
-        rgba = Image.frombuffer("RGBA", size, canvas.buffer_rgba(), "raw", "RGBA", 0, 1)
-        rgba.convert("RGB").save(path, format="png", compress_level=PNG_COMPRESSION, dpi=(DPI, DPI))
+        write_png(path, canvas.buffer_rgba(), DPI, PNG_COMPRESSION)
     else:
         fig.savefig(path, dpi=DPI, pil_kwargs={"compress_level": PNG_COMPRESSION})
     written.append(path)
