@@ -1,5 +1,6 @@
-"""The figures' Agg canvas (dexik.plot_canvas): cached text layouts draw the pixels matplotlib
-draws, in one figure and across figures."""
+"""The figures' Agg canvas (dexik.plot_canvas): cached strings draw the pixels matplotlib draws
+(exactly where a string's origin is a whole pixel, shifted by under a pixel elsewhere), in one
+figure and across figures; the PNG writer writes the canvas's pixels."""
 
 from __future__ import annotations
 
@@ -10,6 +11,8 @@ import numpy as np
 import pytest
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
+from matplotlib.text import Text
+from matplotlib.transforms import IdentityTransform
 from PIL import Image
 
 from dexik import plot_canvas
@@ -37,22 +40,66 @@ def _figure(canvas: type[FigureCanvasAgg], title: str) -> Figure:
     return fig
 
 
-def test_cached_text_draws_the_pixels_matplotlib_draws() -> None:
+def _pixel_texts(canvas: type[FigureCanvasAgg]) -> Figure:
+    """Strings whose origins fall on whole pixels (pixel coordinates, left/baseline aligned):
+    the same strings in two sizes and weights, and strings that share glyphs."""
+    fig = Figure(figsize=(4, 2), dpi=100)
+    canvas(fig)
+    ident = IdentityTransform()
+    for k, (text, kw) in enumerate(
+        [
+            ("time t [s]", {}),
+            ("time t [s]", {"fontsize": 15}),
+            ("time t [s]", {"fontweight": "bold"}),
+            ("t = 1.00 s", {"fontsize": "small"}),
+            ("10⁻¹⁶ ‖e‖ — q₃", {}),
+        ]
+    ):
+        fig.text(10, 10 + 36 * k, text, transform=ident, ha="left", va="baseline", **kw)
+    return fig
+
+
+def test_cached_text_at_whole_pixels_draws_the_pixels_matplotlib_draws() -> None:
     plot_canvas.clear_cache()
-    plain = _draw(_figure(FigureCanvasAgg, "t = 1.00 s"))
-    first = _draw(_figure(plot_canvas.CachingCanvasAgg, "t = 1.00 s"))  # fills the cache
-    layouts, metrics = plot_canvas.cache_sizes()
-    second = _draw(_figure(plot_canvas.CachingCanvasAgg, "t = 1.00 s"))  # drawn from it
+    plain = _draw(_pixel_texts(FigureCanvasAgg))
+    first = _draw(_pixel_texts(plot_canvas.CachingCanvasAgg))  # fills the cache
+    cached = plot_canvas.cache_sizes()
+    second = _draw(_pixel_texts(plot_canvas.CachingCanvasAgg))  # drawn from it
+    assert np.mean(plain[..., :3] < 128) > 0.01  # there is text
     np.testing.assert_array_equal(first, plain)
     np.testing.assert_array_equal(second, plain)
     if plot_canvas.TEXT_CACHE_SUPPORTED:
-        assert layouts > 10 and metrics > 10
-        # the second figure drew the same strings: nothing new was laid out
-        assert plot_canvas.cache_sizes() == (layouts, metrics)
-    # a string seen for the first time is laid out, not taken for another one
-    other = _draw(_figure(plot_canvas.CachingCanvasAgg, "t = 7.25 s"))
-    np.testing.assert_array_equal(other, _draw(_figure(FigureCanvasAgg, "t = 7.25 s")))
-    assert not np.array_equal(other, plain)
+        assert cached[0] == 5  # one entry per (string, font, size)
+        assert plot_canvas.cache_sizes() == cached  # the second figure added nothing
+
+
+def test_cached_text_moves_strings_by_under_a_pixel_and_nothing_else() -> None:
+    """Elsewhere a string's origin is rounded to a whole pixel: only pixels next to text change
+    (the lines, ticks, frame and legend box are matplotlib's), and by a sub-pixel shift."""
+    plot_canvas.clear_cache()
+    fig = _figure(plot_canvas.CachingCanvasAgg, "t = 1.00 s")
+    cached = _draw(fig).astype(int)
+    plain = _draw(_figure(FigureCanvasAgg, "t = 1.00 s")).astype(int)
+    renderer = fig.canvas.get_renderer()  # type: ignore[attr-defined]
+    near_text = np.zeros(cached.shape[:2], dtype=bool)
+    height = cached.shape[0]
+    for text in fig.findobj(Text):
+        if not text.get_visible() or not text.get_text():
+            continue
+        box = text.get_window_extent(renderer)
+        x0, x1 = int(np.floor(box.x0)) - 2, int(np.ceil(box.x1)) + 2
+        y0, y1 = height - int(np.ceil(box.y1)) - 2, height - int(np.floor(box.y0)) + 2
+        near_text[max(y0, 0) : y1, max(x0, 0) : x1] = True
+    differ = np.any(cached != plain, axis=2)
+    if not plot_canvas.TEXT_CACHE_SUPPORTED:
+        assert not differ.any()
+        return
+    assert differ.any() and not (differ & ~near_text).any()
+    assert differ.mean() < 0.03
+    # the ink of the text is the same amount, shifted: its total darkness within 3 %
+    ink_cached = (255 - cached[..., :3])[near_text].sum()
+    ink_plain = (255 - plain[..., :3])[near_text].sum()
+    assert ink_cached == pytest.approx(ink_plain, rel=0.03)
 
 
 def test_a_new_size_or_dpi_gets_a_new_renderer() -> None:

@@ -1,21 +1,26 @@
-"""The Agg canvas the figures are drawn on: matplotlib's, with the layout of every text string
-kept from one draw to the next, across figures.
+"""The Agg canvas the figures are drawn on: matplotlib's, with every text string rendered once
+and kept from one draw to the next, across figures; and a PNG writer for its pixels.
 
-matplotlib lays a string out (shapes it into glyphs with libraqm, ``FT2Font._layout``) and
-measures it (``FT2Font.set_text``) again in every figure that draws it: about 0.5 ms a string,
-a tenth of a run's figures, for the same few hundred tick labels ("0", "10", ..., "t = 0.00 s")
-in figure after figure. :class:`TextCachingRenderer` keeps both per ``(string, font, size, dpi,
-hinting, features, language)`` and draws the cached glyphs through the renderer's own glyph
-path, so the pixels are those matplotlib draws (``tests/test_plot_canvas.py`` compares them).
+matplotlib 3.11 lays a string out (shapes it into glyphs with libraqm, ``FT2Font._layout``),
+measures it (``FT2Font.set_text``) and rasterizes each glyph (``FT2Font._render_glyph``, at the
+string's sub-pixel position) again every time it draws it: about 1 ms a string, a sixth of a
+run's figures, for the same few hundred tick labels ("0", "10", ..., "t = 0.00 s") in figure
+after figure. :class:`TextCachingRenderer` keeps, per ``(string, font, size, dpi, hinting,
+features, language, angle, antialiasing)``, the glyph images of the string rendered with its
+origin at a whole pixel, and its extent, and draws a string by pasting its glyph images with
+the origin rounded to the nearest pixel (as matplotlib <= 3.10 placed whole strings): the same
+pixels as matplotlib's where the origin is a whole pixel, the string moved by under half a pixel
+elsewhere (``tests/test_plot_canvas.py`` checks both).
 
 The cache uses private parts of matplotlib's Agg renderer (``_prepare_font``,
-``_draw_text_glyphs_and_boxes``, ``FT2Font._layout``, matplotlib >= 3.11); with a matplotlib
-that lacks them (:data:`TEXT_CACHE_SUPPORTED` False) every call goes to matplotlib unchanged.
-Mathtext and TeX strings are never cached.
+``_draw_text_glyphs_and_boxes``, ``FT2Font._layout``, ``_set_transform``, ``_render_glyph``:
+matplotlib >= 3.11); with a matplotlib that lacks them (:data:`TEXT_CACHE_SUPPORTED` False)
+every call goes to matplotlib unchanged. Mathtext and TeX strings are never cached.
 """
 
 from __future__ import annotations
 
+import math
 import struct
 import zlib
 from pathlib import Path
@@ -25,6 +30,7 @@ import numpy as np
 from matplotlib.backends import backend_agg
 from matplotlib.backends.backend_agg import FigureCanvasAgg, RendererAgg
 from matplotlib.figure import Figure
+from matplotlib.ft2font import FT2Font
 
 __all__ = [
     "TEXT_CACHE_SUPPORTED",
@@ -35,26 +41,28 @@ __all__ = [
 ]
 
 #: whether this matplotlib has the renderer internals the text cache draws through
-TEXT_CACHE_SUPPORTED: bool = all(
-    hasattr(RendererAgg, name) for name in ("_prepare_font", "_draw_text_glyphs_and_boxes")
-) and hasattr(backend_agg, "get_hinting_flag")
+TEXT_CACHE_SUPPORTED: bool = (
+    all(hasattr(RendererAgg, name) for name in ("_prepare_font", "_draw_text_glyphs_and_boxes"))
+    and all(hasattr(FT2Font, name) for name in ("_layout", "_set_transform", "_render_glyph"))
+    and hasattr(backend_agg, "get_hinting_flag")
+)
 
 #: entries kept per cache before it is emptied (a run's figures use a few hundred strings)
 MAX_ENTRIES = 8192
 
-_Glyphs = tuple[tuple[Any, int, float, float], ...]
-_layouts: dict[tuple[Any, ...], _Glyphs] = {}
+_Images = tuple[tuple[Any, int, int], ...]
+_images: dict[tuple[Any, ...], _Images] = {}
 _metrics: dict[tuple[Any, ...], tuple[float, float, float]] = {}
 
 
 def cache_sizes() -> tuple[int, int]:
-    """``(layouts, metrics)``: how many strings the two caches hold."""
-    return len(_layouts), len(_metrics)
+    """``(images, metrics)``: how many strings the text caches hold."""
+    return len(_images), len(_metrics)
 
 
 def clear_cache() -> None:
     """Empty the caches."""
-    _layouts.clear()
+    _images.clear()
     _metrics.clear()
     _heights.clear()
 
@@ -82,20 +90,29 @@ class TextCachingRenderer(RendererAgg):
         language = mtext.get_language() if mtext is not None else None
         flags = backend_agg.get_hinting_flag()
         size = prop.get_size_in_points()
-        key = (s, font, size, self.dpi, flags, _hashable(features), _hashable(language))
-        glyphs = _layouts.get(key)
-        if glyphs is None:
-            items = font._layout(s, flags=flags, features=features, language=language)
-            glyphs = tuple((it.ft_object, it.glyph_index, it.x, it.y) for it in items)
-            _store(_layouts, key, glyphs)
-        self._draw_text_glyphs_and_boxes(
-            gc,
-            x,
-            y,
-            angle,
-            ((f, size, index, 0, 1, dx, dy) for f, index, dx, dy in glyphs),
-            [],
+        antialiased = bool(gc.get_antialiased())
+        key = (
+            s,
+            font,
+            size,
+            self.dpi,
+            flags,
+            _hashable(features),
+            _hashable(language),
+            float(angle),
+            antialiased,
         )
+        images = _images.get(key)
+        if images is None:
+            items = font._layout(s, flags=flags, features=features, language=language)
+            glyphs = [(it.ft_object, it.glyph_index, it.x, it.y) for it in items]
+            images = _render_string(glyphs, size, self.dpi, angle, flags, antialiased)
+            _store(_images, key, images)
+        # the string's origin at a whole pixel (as matplotlib <= 3.10 placed strings): its
+        # glyphs are then the cached images, shifted by whole pixels
+        x0, y0 = round(x), round(y)
+        for image, left, top in images:
+            self._renderer.draw_text_image(image, x0 + left, y0 - top + image.shape[0], 0, gc)
 
     def get_text_width_height_descent(
         self, s: str, prop: Any, ismath: Any
@@ -123,6 +140,37 @@ class TextCachingRenderer(RendererAgg):
             _store(_heights, key, _font_height(font, size, self.dpi))
         height = _heights[key]
         return (None, None, 0.0) if height is None else height
+
+
+def _render_string(
+    glyphs: list[tuple[Any, int, float, float]],
+    size: float,
+    dpi: float,
+    angle: float,
+    flags: Any,
+    antialiased: bool,
+) -> _Images:
+    """The glyph images of a laid-out string drawn with its origin at pixel (0, 0): what
+    ``RendererAgg._draw_text_glyphs_and_boxes`` renders (the same FreeType transform and render
+    mode), each ``(coverage (h, w) uint8, left, top)`` with ``left`` and ``top`` the image's
+    offset from the origin in pixels (top upwards)."""
+    from matplotlib.ft2font import RenderMode
+
+    cos, sin = math.cos(math.radians(angle)), math.sin(math.radians(angle))
+    matrix = (0x10000 * np.array([[cos, -sin], [sin, cos]])).round().astype(int)
+    mode = RenderMode.NORMAL if antialiased else RenderMode.MONO
+    out = []
+    for font, index, dx, dy in glyphs:  # dy is upwards
+        font.set_size(size, dpi)
+        font._set_transform(
+            matrix, [round(0x40 * (dx * cos - dy * sin)), round(0x40 * (dx * sin + dy * cos))]
+        )
+        bitmap = font._render_glyph(index, flags, mode)
+        image = np.array(bitmap.buffer, dtype=np.uint8)
+        if not antialiased:
+            image *= 0xFF
+        out.append((image, int(bitmap.left), int(bitmap.top)))
+    return tuple(out)
 
 
 def _font_height(font: Any, size: float, dpi: float) -> tuple[float, float, float] | None:
