@@ -420,3 +420,37 @@ def test_spatial_snapshot_artists_follow_the_geometry() -> None:
     )
     assert not np.array_equal(with_all[0], without[0])  # the collections are drawn
     assert not np.array_equal(with_all[0], with_all[1])  # and moved
+
+
+def test_gif_frames_read_back_as_drawn(tmp_path: Path) -> None:
+    """The GIF stores the first frame whole and then only what changed (unchanged pixels
+    transparent, frames kept): read back, every frame is the frame drawn, including a frame
+    that repeats the one before and one that changes a single pixel."""
+    rng = np.random.default_rng(3)
+    base = rng.integers(0, 256, (60, 80, 3), dtype=np.uint8)
+    images = [base.copy()]
+    for k in range(5):
+        image = images[-1].copy()
+        if k == 1:
+            pass  # a frame equal to the one before
+        elif k == 2:
+            image[10, 20] = 255 - image[10, 20]
+        else:
+            image[5 * k : 5 * k + 20, 8 * k : 8 * k + 30] = rng.integers(0, 256, 3)
+        images.append(image)
+    writer = plots._BlitPillowWriter(fps=4, artists=[])
+    writer._frames = []
+    for image in images:
+        frame = Image.fromarray(image, mode="RGB")
+        if writer._palette is None:
+            writer._palette = frame.quantize(colors=plots.GIF_COLORS)
+        writer._frames.append(frame.quantize(palette=writer._palette, dither=Image.Dither.NONE))
+    writer.outfile = str(tmp_path / "m.gif")
+    writer.fps = 4
+    writer.finish()
+    drawn = [np.asarray(f.convert("RGB")) for f in writer._frames]
+    with Image.open(tmp_path / "m.gif") as gif:
+        assert gif.n_frames == len(images)
+        for k in range(gif.n_frames):
+            gif.seek(k)
+            np.testing.assert_array_equal(np.asarray(gif.convert("RGB")), drawn[k], err_msg=str(k))

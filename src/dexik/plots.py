@@ -111,6 +111,8 @@ MAX_LINE_BUCKETS = 1000
 #: GIF's time, and the GIF about a third of a run's figures)
 GIF_FRAMES = 48
 GIF_FPS = 8
+#: colours of the GIF's palette (from its first frame); one more index marks unchanged pixels
+GIF_COLORS = 127
 #: PNG compression (zlib level): 1 writes a case-study run's figures several times faster than
 #: matplotlib's default 6, for files about a third larger
 PNG_COMPRESSION = 1
@@ -1174,8 +1176,39 @@ class _BlitPillowWriter(PillowWriter):
         # mapping a frame onto a fixed palette costs ~1 ms, GIF's adaptive quantization of each
         # RGB frame ~50 ms
         if self._palette is None:
-            self._palette = frame.quantize(colors=128, method=Image.Quantize.MEDIANCUT)
+            # one index short of 128, so that index 127 is free for the unchanged pixels
+            self._palette = frame.quantize(colors=GIF_COLORS, method=Image.Quantize.MEDIANCUT)
         self._frames.append(frame.quantize(palette=self._palette, dither=Image.Dither.NONE))
+
+    def finish(self) -> None:
+        """Write the frames as a GIF: the first whole, each next one with the pixels that did
+        not change since the frame before set to a transparent index (:data:`GIF_COLORS`; the
+        frames are kept, not disposed), which Pillow crops to the changed box. Pillow's
+        ``optimize`` does the same but also counts and remaps each frame's palette, a third of
+        the GIF's time; every frame is on the one palette of the first."""
+        frames = self._frames
+        if len(frames) < 2 or self._palette is None:
+            super().finish()
+            return
+        palette = self._palette.getpalette() or []
+        previous = np.asarray(frames[0])
+        deltas = []
+        for frame in frames[1:]:
+            current = np.asarray(frame)
+            delta = Image.fromarray(np.where(current == previous, GIF_COLORS, current), mode="P")
+            delta.putpalette(palette)
+            deltas.append(delta)
+            previous = current
+        frames[0].save(
+            self.outfile,
+            save_all=True,
+            append_images=deltas,
+            duration=int(1000 / self.fps),
+            loop=0,
+            optimize=False,
+            transparency=GIF_COLORS,
+            disposal=1,
+        )
 
 
 @_one_collection()
