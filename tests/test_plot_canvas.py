@@ -128,9 +128,9 @@ def test_write_png_reads_back_as_the_canvas(tmp_path: Path) -> None:
     rgba = _draw(fig)
     plot_canvas.write_png(tmp_path / "f.png", rgba, 110)
     with Image.open(tmp_path / "f.png") as im:
-        assert im.format == "PNG" and im.mode == "RGB" and im.size == fig.canvas.get_width_height()
+        assert im.format == "PNG" and im.mode == "RGBA" and im.size == fig.canvas.get_width_height()
         assert im.info["dpi"] == pytest.approx((110, 110), abs=0.01)
-        np.testing.assert_array_equal(np.asarray(im), rgba[..., :3])
-    np.testing.assert_array_equal(mpimg.imread(tmp_path / "f.png")[..., :3] * 255, rgba[..., :3])
+        np.testing.assert_array_equal(np.asarray(im), rgba)
+    np.testing.assert_array_equal(mpimg.imread(tmp_path / "f.png") * 255, rgba)
     with pytest.raises(ValueError, match="expected an"):
         plot_canvas.write_png(tmp_path / "g.png", rgba[..., :3], 110)

@@ -231,26 +231,27 @@ def _chunk(kind: bytes, data: bytes) -> bytes:
 
 
 def write_png(path: str | Path, rgba: Any, dpi: float, level: int = 1) -> None:
-    """Write the RGB channels of an opaque ``(h, w, 4)`` uint8 image (a canvas's
-    ``buffer_rgba()``) as a PNG: 8-bit truecolour, every row unfiltered, zlib at ``level``, the
-    resolution ``dpi`` in a pHYs chunk (PNG specification, ISO/IEC 15948).
+    """Write an ``(h, w, 4)`` uint8 RGBA image (a canvas's ``buffer_rgba()``) as a PNG: 8-bit
+    RGBA, every row unfiltered, zlib at ``level``, the resolution ``dpi`` in a pHYs chunk (PNG
+    specification, ISO/IEC 15948).
 
-    Pillow tries the five PNG row filters on every row and keeps the best: two thirds of its
-    time for a figure (13 ms of 19 ms for an 880 x 440 one), for files about 5 % smaller than
-    unfiltered rows give on plots, which are mostly flat colour. The alpha channel is dropped:
-    the figures are opaque."""
+    Pillow (what ``savefig`` uses) tries the five PNG row filters on every row and keeps the
+    best: two thirds of its time for a figure (13 ms of 19 ms for an 880 x 440 one), for files
+    about 5 % smaller than unfiltered rows give on plots, which are mostly flat colour. The rows
+    are the canvas's own bytes behind a filter byte each (dropping the opaque alpha channel
+    would cost a strided copy longer than zlib takes for the fourth byte)."""
     pixels = np.asarray(rgba)
     if pixels.ndim != 3 or pixels.shape[2] != 4 or pixels.dtype != np.uint8:
         raise ValueError(f"write_png: expected an (h, w, 4) uint8 image, got {pixels.shape}")
     h, w = pixels.shape[:2]
-    rows = np.empty((h, 1 + 3 * w), dtype=np.uint8)
+    rows = np.empty((h, 1 + 4 * w), dtype=np.uint8)
     rows[:, 0] = 0  # filter type 0 (None) for every row
-    rows[:, 1:].reshape(h, w, 3)[...] = pixels[..., :3]
+    rows[:, 1:] = pixels.reshape(h, 4 * w)
     per_metre = round(dpi / 0.0254)
     data = b"".join(
         (
             b"\x89PNG\r\n\x1a\n",
-            _chunk(b"IHDR", struct.pack(">IIBBBBB", w, h, 8, 2, 0, 0, 0)),
+            _chunk(b"IHDR", struct.pack(">IIBBBBB", w, h, 8, 6, 0, 0, 0)),
             _chunk(b"pHYs", struct.pack(">IIB", per_metre, per_metre, 1)),
             _chunk(b"IDAT", zlib.compress(rows.data, level)),
             _chunk(b"IEND", b""),

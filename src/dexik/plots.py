@@ -52,7 +52,6 @@ from matplotlib.animation import PillowWriter
 from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.collections import Collection
-from matplotlib.colors import to_rgba
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Polygon
@@ -642,13 +641,12 @@ def _cube_limits(points: FloatArray) -> list[tuple[float, float]]:
 def _save(fig: Figure, path: Path, written: list[Path]) -> None:
     """Write ``fig`` as a PNG at :data:`DPI`, its time series thinned (:func:`_thin_lines`).
 
-    A figure of :func:`_new_figure` (opaque, at :data:`DPI`) is drawn once on its canvas and
-    its pixels are written by :func:`dexik.plot_canvas.write_png` (RGB, rows unfiltered): a
-    third of the time of ``savefig``, which has Pillow write RGBA with adaptive row filters."""
+    A figure of :func:`_new_figure` (at :data:`DPI`) is drawn once on its canvas and its
+    pixels are written by :func:`dexik.plot_canvas.write_png` (rows unfiltered): half the time
+    of ``savefig``, which has Pillow choose among five row filters for every row."""
     _thin_lines(fig)
     canvas = fig.canvas
-    opaque = to_rgba(fig.get_facecolor())[3] == 1.0
-    if isinstance(canvas, FigureCanvasAgg) and fig.dpi == DPI and opaque:
+    if isinstance(canvas, FigureCanvasAgg) and fig.dpi == DPI:
         canvas.draw()
         write_png(path, canvas.buffer_rgba(), DPI, PNG_COMPRESSION)
     else:
