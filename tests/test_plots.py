@@ -250,6 +250,7 @@ def test_plot_run_writes_every_figure(
     runs: dict[str, TimeHistory], model: GraspModel, tmp_path: Path
 ) -> None:
     tasks = [t for level in bar_clik_levels(secondary=True) for t in level]
+    seen: list[tuple[int, int]] = []
     written = plots.plot_run(
         runs["with"],
         model,
@@ -260,9 +261,14 @@ def test_plot_run_writes_every_figure(
         max_gif_frames=20,
         signal_figures=bar_figure_selection().signal_figures,
         label="with secondary tasks",
+        progress=lambda done, total: seen.append((done, total)),
     )
     assert {p.name for p in written} == RUN_FILES
     assert all(p.parent == tmp_path / "run" and p.exists() for p in written)
+    # progress while they render: after each figure and each GIF frame, up to the total
+    assert len(seen) == len(RUN_FILES) - 1 + 20
+    assert [d for d, _ in seen] == list(range(1, len(seen) + 1))
+    assert {n for _, n in seen} == {len(seen)}
     for p in written:
         if p.suffix == ".png":
             _check_png(p)

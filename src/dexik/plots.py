@@ -692,7 +692,8 @@ def _draw_planar(
             pts[:, 0], pts[:, 1], "-o", color=_finger_color(k), lw=2.2, ms=3.5, label=name
         )
         lines.append(line)
-        ax.plot(pts[0, 0], pts[0, 1], "s", color="0.2", ms=6)
+    bases = np.array([pts[0] for pts in geo.links]).reshape(-1, 2)
+    ax.plot(bases[:, 0], bases[:, 1], "s", color="0.2", ms=6, ls="none")  # one artist for all
     (tips,) = ax.plot(geo.tips[:, 0], geo.tips[:, 1], "o", mfc="white", mec="k", ms=6, zorder=5)
     patch = None
     if geo.outline is not None:
