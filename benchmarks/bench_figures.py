@@ -10,7 +10,10 @@ to the other jobs of a shared machine).
 ``--no-figures`` from ``configs/bar_clik_secondary.yaml`` and ``configs/bar_hqp.yaml``, 44 s at
 1 ms, and ``configs/sphere_hqp.yaml``).
 ``--src``: import dexik from another source tree (e.g. the main branch's ``src``) to measure the
-code before a change in the same way. ``--out``: append the result as one JSON line.
+code before a change in the same way. ``--out``: append the result as one JSON line (with the
+machine's load averages, 1/5/15 min, before and after). Every repeat starts with the text cache
+of ``dexik.plot_canvas`` emptied (where the tree has one), so that it costs what a fresh run
+pays: no repeat draws its strings from the one before.
 """
 
 from __future__ import annotations
@@ -72,8 +75,11 @@ def time_figures(run: Path, repeat: int) -> dict[str, object]:
     if selection is not None:  # the declared signal figures and outline, as a run draws them
         chosen = selection.from_resolved(exp.resolved)
         extra = {"signal_figures": chosen.signal_figures, "object_outline": chosen.outline}
+    canvas = sys.modules.get("dexik.plot_canvas")
     walls, cpus = [], []
     for _ in range(repeat):
+        if canvas is not None:  # every repeat draws its text from scratch, as a fresh run does
+            canvas.clear_cache()
         with tempfile.TemporaryDirectory() as tmp:
             t0, c0 = time.perf_counter(), time.process_time()
             written = plots.plot_run(
@@ -114,6 +120,7 @@ def main() -> int:
     import dexik
 
     runs = args.runs or ensure_runs()
+    load_before = os.getloadavg()
     d_before = d_median_us()
     results = [time_figures(r, args.repeat) for r in runs]
     d_after = d_median_us()
@@ -127,6 +134,7 @@ def main() -> int:
         )
     print(
         f"D = {d:.1f} us (before {d_before:.1f}, after {d_after:.1f}); dexik from {dexik.__file__}"
+        f"; load average {load_before[0]:.1f} before, {os.getloadavg()[0]:.1f} after"
     )
     if args.out is not None:
         record = {
@@ -135,6 +143,7 @@ def main() -> int:
             "D_us": d,
             "D_us_before": d_before,
             "D_us_after": d_after,
+            "load_average": [round(x, 2) for x in (*load_before, *os.getloadavg())],
             "results": results,
             "date": time.strftime("%Y-%m-%d %H:%M:%S"),
         }
