@@ -30,9 +30,12 @@ The object pose through finger i is that of eq. (9) of the paper (``GraspModel``
 :math:`\phi_{o,i} = \phi_{f,i} + \theta_i - \alpha_i`, :math:`o_{o,i} = p_{f,i} - R(\phi_{o,i})
 c_i(\xi_i)`); the figures use finger 1, which equals every other finger while the closure holds.
 
-Only the Agg canvas is used (:class:`matplotlib.figure.Figure` with a ``FigureCanvasAgg``; pyplot
-is never imported, so no window opens and no global figure state is touched); the GIF is written
-by matplotlib's ``PillowWriter``.
+Only the Agg canvas is used (:class:`matplotlib.figure.Figure` with the Agg canvas of
+:mod:`dexik.plot_canvas`, which renders each text string once for all the figures and writes the
+PNGs; pyplot is never imported, so no window opens and no global figure state is touched); the
+GIF is written by Pillow through matplotlib's ``PillowWriter`` interface, only the changed pixels
+of each frame after the first. A run's figures take about 1.5 s of CPU time
+(``benchmarks/FIGURES.md``).
 """
 
 from __future__ import annotations
@@ -1134,7 +1137,7 @@ class _BlitPillowWriter(PillowWriter):
     """matplotlib's ``PillowWriter`` fed by blitting: the static background (axes, ticks,
     legend, desired path) is rendered once, and each frame redraws only the moving artists onto
     it, so a frame costs a few milliseconds instead of a full draw. The GIF itself is written by
-    ``PillowWriter.finish``."""
+    :meth:`finish` (Pillow, the changed pixels of each frame)."""
 
     _frames: list[Image.Image]
 
@@ -1226,9 +1229,10 @@ def write_motion_gif(
     path: tuple[FloatArray, FloatArray] | None = None,
 ) -> Path | None:
     """An animated GIF of the snapshots: at most ``max_frames`` states, evenly subsampled (first
-    and last kept), drawn at ``dpi`` and written with matplotlib's ``PillowWriter`` (planar:
-    blitted frames, in 3-D too: the view does not move, so the panes and ticks are drawn once and
-    only the hand and the object frame are redrawn; one palette for every frame).
+    and last kept), drawn at ``dpi`` and written by Pillow (planar: blitted frames, in 3-D too:
+    the view does not move, so the panes and ticks are drawn once and only the hand and the
+    object frame are redrawn; one palette for every frame, and after the first frame only the
+    pixels that changed, :meth:`_BlitPillowWriter.finish`).
 
     ``progress(done, total)`` is called after each frame."""
     if history.steps == 0:
