@@ -16,6 +16,7 @@ from matplotlib.transforms import IdentityTransform
 from PIL import Image
 
 from dexik import plot_canvas
+from dexik.exceptions import DexikError
 
 
 def _draw(fig: Figure) -> np.ndarray:
@@ -132,5 +133,5 @@ def test_write_png_reads_back_as_the_canvas(tmp_path: Path) -> None:
         assert im.info["dpi"] == pytest.approx((110, 110), abs=0.01)
         np.testing.assert_array_equal(np.asarray(im), rgba)
     np.testing.assert_array_equal(mpimg.imread(tmp_path / "f.png") * 255, rgba)
-    with pytest.raises(ValueError, match="expected an"):
+    with pytest.raises(DexikError, match=r"g\.png.*expected an \(h, w, 4\) uint8 RGBA image"):
         plot_canvas.write_png(tmp_path / "g.png", rgba[..., :3], 110)

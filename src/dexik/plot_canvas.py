@@ -32,6 +32,8 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg, RendererAgg
 from matplotlib.figure import Figure
 from matplotlib.ft2font import FT2Font
 
+from dexik.exceptions import DexikError
+
 __all__ = [
     "TEXT_CACHE_SUPPORTED",
     "CachingCanvasAgg",
@@ -53,6 +55,7 @@ MAX_ENTRIES = 8192
 _Images = tuple[tuple[Any, int, int], ...]
 _images: dict[tuple[Any, ...], _Images] = {}
 _metrics: dict[tuple[Any, ...], tuple[float, float, float]] = {}
+_heights: dict[tuple[Any, ...], tuple[float, float, float] | None] = {}
 
 
 def cache_sizes() -> tuple[int, int]:
@@ -68,8 +71,9 @@ def clear_cache() -> None:
 
 
 class TextCachingRenderer(RendererAgg):
-    """matplotlib's Agg renderer with the layout and the extent of plain text strings cached
-    (see the module docstring); everything else is matplotlib's."""
+    """matplotlib's Agg renderer with the glyph images and the extent of plain text strings
+    cached, and the fonts' height metrics (see the module docstring); everything else is
+    matplotlib's."""
 
     def draw_text(
         self,
@@ -195,9 +199,6 @@ def _hashable(value: Any) -> Any:
     return value
 
 
-_heights: dict[tuple[Any, ...], tuple[float, float, float] | None] = {}
-
-
 def _store(cache: dict[tuple[Any, ...], Any], key: tuple[Any, ...], value: Any) -> None:
     if len(cache) >= MAX_ENTRIES:
         cache.clear()
@@ -242,7 +243,10 @@ def write_png(path: str | Path, rgba: Any, dpi: float, level: int = 1) -> None:
     would cost a strided copy longer than zlib takes for the fourth byte)."""
     pixels = np.asarray(rgba)
     if pixels.ndim != 3 or pixels.shape[2] != 4 or pixels.dtype != np.uint8:
-        raise ValueError(f"write_png: expected an (h, w, 4) uint8 image, got {pixels.shape}")
+        raise DexikError(
+            f"write_png({str(path)!r}): expected an (h, w, 4) uint8 RGBA image, got shape "
+            f"{pixels.shape} of {pixels.dtype}"
+        )
     h, w = pixels.shape[:2]
     rows = np.empty((h, 1 + 4 * w), dtype=np.uint8)
     rows[:, 0] = 0  # filter type 0 (None) for every row
