@@ -428,12 +428,19 @@ def test_spatial_snapshot_artists_follow_the_geometry() -> None:
     assert not np.array_equal(with_all[0], with_all[1])  # and moved
 
 
-def test_gif_frames_read_back_as_drawn(tmp_path: Path) -> None:
+@pytest.mark.parametrize("colours", [5, 256])
+def test_gif_frames_read_back_as_drawn(tmp_path: Path, colours: int) -> None:
     """The GIF stores the first frame whole and then only what changed (unchanged pixels
     transparent, frames kept): read back, every frame is the frame drawn, including a frame
-    that repeats the one before and one that changes a single pixel."""
+    that repeats the one before and one that changes a single pixel; with a full palette and
+    with one of 5 colours (the transparent index beyond it)."""
     rng = np.random.default_rng(3)
-    base = rng.integers(0, 256, (60, 80, 3), dtype=np.uint8)
+    if colours == 256:
+        base = rng.integers(0, 256, (60, 80, 3), dtype=np.uint8)
+    else:
+        base = rng.integers(0, 256, (colours, 3), dtype=np.uint8)[
+            rng.integers(0, colours, (60, 80))
+        ]
     images = [base.copy()]
     for k in range(5):
         image = images[-1].copy()
@@ -442,7 +449,7 @@ def test_gif_frames_read_back_as_drawn(tmp_path: Path) -> None:
         elif k == 2:
             image[10, 20] = 255 - image[10, 20]
         else:
-            image[5 * k : 5 * k + 20, 8 * k : 8 * k + 30] = rng.integers(0, 256, 3)
+            image[5 * k : 5 * k + 20, 8 * k : 8 * k + 30] = image[0, k]
         images.append(image)
     writer = plots._BlitPillowWriter(fps=4, artists=[])
     writer._frames = []

@@ -239,8 +239,8 @@ def _layout(
 
 
 def _new_figure(width: float, height: float, dpi: float = DPI) -> Figure:
-    """A figure on the Agg canvas that keeps the layout of every text string drawn
-    (:mod:`dexik.plot_canvas`: the same tick labels are laid out once for all the figures)."""
+    """A figure on the Agg canvas that renders every text string once (:mod:`dexik.plot_canvas`:
+    the same tick labels are laid out and rasterized once for all the figures)."""
     return new_canvas_figure(width, height, dpi)
 
 
