@@ -250,6 +250,7 @@ def test_plot_run_writes_every_figure(
     runs: dict[str, TimeHistory], model: GraspModel, tmp_path: Path
 ) -> None:
     tasks = [t for level in bar_clik_levels(secondary=True) for t in level]
+    seen: list[tuple[int, int]] = []
     written = plots.plot_run(
         runs["with"],
         model,
@@ -260,9 +261,14 @@ def test_plot_run_writes_every_figure(
         max_gif_frames=20,
         signal_figures=bar_figure_selection().signal_figures,
         label="with secondary tasks",
+        progress=lambda done, total: seen.append((done, total)),
     )
     assert {p.name for p in written} == RUN_FILES
     assert all(p.parent == tmp_path / "run" and p.exists() for p in written)
+    # progress while they render: after each figure and each GIF frame, up to the total
+    assert len(seen) == len(RUN_FILES) - 1 + 20
+    assert [d for d, _ in seen] == list(range(1, len(seen) + 1))
+    assert {n for _, n in seen} == {len(seen)}
     for p in written:
         if p.suffix == ".png":
             _check_png(p)
@@ -374,3 +380,90 @@ def test_surface_wireframe_of_bounded_and_unbounded_charts() -> None:
     assert np.allclose(pts[:, 2], 0.0)
     assert pts[:, 0].min() == pytest.approx(-1.0) and pts[:, 1].max() == pytest.approx(2.0)
     assert plots.surface_wireframe(Plane()) == []  # unbounded: nothing to draw
+
+
+def test_spatial_snapshot_artists_follow_the_geometry() -> None:
+    """The 3-D snapshot's collections (the object frame's axes, the wireframe) are moved to a
+    new state, and a blitted GIF frame draws them: a frame with the collections differs from one
+    drawn without them, and frames of two object poses differ."""
+    model, x0 = random_grasp(
+        np.random.default_rng(7),
+        planar=False,
+        surface=Sphere(0.4, (0.1, 0.0, -0.1)),
+        kinds=["point", "hard"],
+    )
+    wire = plots.object_wireframe(model)
+    assert len(wire) == len(plots.surface_wireframe(model.contacts[0].surface))  # one surface
+    x1 = x0 + 0.2
+    geo0, geo1 = plots.hand_geometry(model, x0), plots.hand_geometry(model, x1, wireframe=wire)
+    for a, b in zip(plots.hand_geometry(model, x1).wireframe, geo1.wireframe, strict=True):
+        np.testing.assert_allclose(a, b, atol=1e-15)
+    fig = plots._new_figure(4.0, 4.0, 72)
+    ax = fig.add_subplot(projection="3d")
+    lims = plots._cube_limits(np.vstack([geo0.points(), geo1.points()]))
+    ax.set_xlim(*lims[0])
+    ax.set_ylim(*lims[1])
+    ax.set_zlim(*lims[2])
+    artists = plots._draw_spatial(ax, geo0, 1.0)
+    plots._update_spatial(artists, geo1, 1.0)
+    assert artists.wire is not None
+    np.testing.assert_allclose(np.vstack(artists.wire._segments3d), np.vstack(geo1.wireframe))
+    frame = np.asarray(artists.frame._segments3d)
+    np.testing.assert_allclose(frame[:, 0], np.tile(geo1.object_origin, (3, 1)))
+    np.testing.assert_allclose(frame[:, 1] - frame[:, 0], 0.15 * geo1.object_rotation.T)
+
+    def frames(moving: list[object], geos: list[plots.HandGeometry]) -> list[np.ndarray]:
+        writer = plots._BlitPillowWriter(fps=4, artists=moving)
+        writer.setup(fig, "unused.gif", 72)
+        for geo in geos:
+            plots._update_spatial(artists, geo, 1.0)
+            writer.grab_frame()
+        return [np.asarray(f.convert("RGB")) for f in writer._frames]
+
+    with_all = frames(artists.moving(), [geo0, geo1])
+    without = frames(
+        [a for a in artists.moving() if a not in (artists.frame, artists.wire)], [geo0]
+    )
+    assert not np.array_equal(with_all[0], without[0])  # the collections are drawn
+    assert not np.array_equal(with_all[0], with_all[1])  # and moved
+
+
+@pytest.mark.parametrize("colours", [5, 256])
+def test_gif_frames_read_back_as_drawn(tmp_path: Path, colours: int) -> None:
+    """The GIF stores the first frame whole and then only what changed (unchanged pixels
+    transparent, frames kept): read back, every frame is the frame drawn, including a frame
+    that repeats the one before and one that changes a single pixel; with a full palette and
+    with one of 5 colours (the transparent index beyond it)."""
+    rng = np.random.default_rng(3)
+    if colours == 256:
+        base = rng.integers(0, 256, (60, 80, 3), dtype=np.uint8)
+    else:
+        base = rng.integers(0, 256, (colours, 3), dtype=np.uint8)[
+            rng.integers(0, colours, (60, 80))
+        ]
+    images = [base.copy()]
+    for k in range(5):
+        image = images[-1].copy()
+        if k == 1:
+            pass  # a frame equal to the one before
+        elif k == 2:
+            image[10, 20] = 255 - image[10, 20]
+        else:
+            image[5 * k : 5 * k + 20, 8 * k : 8 * k + 30] = image[0, k]
+        images.append(image)
+    writer = plots._BlitPillowWriter(fps=4, artists=[])
+    writer._frames = []
+    for image in images:
+        frame = Image.fromarray(image, mode="RGB")
+        if writer._palette is None:
+            writer._palette = frame.quantize(colors=plots.GIF_COLORS)
+        writer._frames.append(frame.quantize(palette=writer._palette, dither=Image.Dither.NONE))
+    writer.outfile = str(tmp_path / "m.gif")
+    writer.fps = 4
+    writer.finish()
+    drawn = [np.asarray(f.convert("RGB")) for f in writer._frames]
+    with Image.open(tmp_path / "m.gif") as gif:
+        assert gif.n_frames == len(images)
+        for k in range(gif.n_frames):
+            gif.seek(k)
+            np.testing.assert_array_equal(np.asarray(gif.convert("RGB")), drawn[k], err_msg=str(k))
