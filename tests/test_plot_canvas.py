@@ -135,3 +135,22 @@ def test_write_png_reads_back_as_the_canvas(tmp_path: Path) -> None:
     np.testing.assert_array_equal(mpimg.imread(tmp_path / "f.png") * 255, rgba)
     with pytest.raises(DexikError, match=r"g\.png.*expected an \(h, w, 4\) uint8 RGBA image"):
         plot_canvas.write_png(tmp_path / "g.png", rgba[..., :3], 110)
+
+
+def test_a_cache_that_draws_other_pixels_is_turned_off(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The probe compares the cached path with matplotlib's own drawing; a difference (here: a
+    string origin moved by a pixel, as a changed private renderer part could) turns the cache
+    off, and the figures are then matplotlib's pixels."""
+    assert plot_canvas.cache_active() == plot_canvas.TEXT_CACHE_SUPPORTED
+    monkeypatch.setattr(plot_canvas, "_checked", [])
+    real = plot_canvas.TextCachingRenderer.draw_text
+
+    def shifted(self, gc, x, y, s, prop, angle, ismath=False, mtext=None):  # type: ignore[no-untyped-def]
+        real(self, gc, x + 1.0, y, s, prop, angle, ismath=ismath, mtext=mtext)
+
+    monkeypatch.setattr(plot_canvas.TextCachingRenderer, "draw_text", shifted)
+    assert not plot_canvas.cache_active()
+    monkeypatch.setattr(plot_canvas.TextCachingRenderer, "draw_text", real)
+    plain = _draw(_figure(FigureCanvasAgg, "off"))
+    np.testing.assert_array_equal(_draw(_figure(plot_canvas.CachingCanvasAgg, "off")), plain)
+    assert plot_canvas.cache_sizes() == (0, 0)

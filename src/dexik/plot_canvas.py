@@ -20,6 +20,7 @@ every call goes to matplotlib unchanged. Mathtext and TeX strings are never cach
 
 from __future__ import annotations
 
+import logging
 import math
 import struct
 import zlib
@@ -34,10 +35,13 @@ from matplotlib.ft2font import FT2Font
 
 from dexik.exceptions import DexikError
 
+logger = logging.getLogger(__name__)
+
 __all__ = [
     "TEXT_CACHE_SUPPORTED",
     "CachingCanvasAgg",
     "TextCachingRenderer",
+    "cache_active",
     "new_figure",
     "write_png",
 ]
@@ -48,6 +52,46 @@ TEXT_CACHE_SUPPORTED: bool = (
     and all(hasattr(FT2Font, name) for name in ("_layout", "_set_transform", "_render_glyph"))
     and hasattr(backend_agg, "get_hinting_flag")
 )
+
+_checked: list[bool] = []  # [whether the cache draws what matplotlib draws], once a process
+
+
+def cache_active() -> bool:
+    """Whether strings are drawn from the cache: :data:`TEXT_CACHE_SUPPORTED`, and a probe (the
+    first time it is asked in a process, a few ms) found the cached path drawing the same pixels
+    as matplotlib's own for strings at whole-pixel origins. Any difference or error in the probe
+    (a matplotlib whose private renderer parts changed meaning) turns the cache off for the
+    process, with a log message: the figures are then drawn by matplotlib unchanged."""
+    if not _checked:
+        _checked.append(TEXT_CACHE_SUPPORTED and _probe())
+    return _checked[0]
+
+
+def _probe() -> bool:
+    from matplotlib.transforms import IdentityTransform
+
+    def pixels(canvas: type[FigureCanvasAgg]) -> Any:
+        fig = Figure(figsize=(2.4, 0.9), dpi=100)
+        canvas(fig)
+        ident = IdentityTransform()
+        fig.text(6, 12, "t = 1.00 s", transform=ident, va="baseline")
+        fig.text(6, 52, "‖e‖ 10⁻¹⁶", transform=ident, va="baseline", size=13, weight="bold")
+        fig.canvas.draw()
+        return np.asarray(fig.canvas.buffer_rgba()).copy()  # type: ignore[attr-defined]
+
+    _checked.append(True)  # the probe's own cached figure draws through the cache
+    try:
+        same = bool(np.array_equal(pixels(FigureCanvasAgg), pixels(CachingCanvasAgg)))
+    except Exception as exc:  # any failure of the private parts: no cache
+        logger.info("figure text cache off: its probe failed (%s)", exc)
+        same = False
+    finally:
+        _checked.clear()
+        clear_cache()
+    if not same:
+        logger.info("figure text cache off: it draws other pixels than this matplotlib")
+    return same
+
 
 #: entries kept per cache before it is emptied (a run's figures use a few hundred strings)
 MAX_ENTRIES = 8192
@@ -86,7 +130,7 @@ class TextCachingRenderer(RendererAgg):
         ismath: Any = False,
         mtext: Any = None,
     ) -> None:
-        if ismath or not TEXT_CACHE_SUPPORTED:
+        if ismath or not cache_active():
             super().draw_text(gc, x, y, s, prop, angle, ismath=ismath, mtext=mtext)
             return
         font = self._prepare_font(prop)
@@ -121,7 +165,7 @@ class TextCachingRenderer(RendererAgg):
     def get_text_width_height_descent(
         self, s: str, prop: Any, ismath: Any
     ) -> tuple[float, float, float]:
-        if ismath or not TEXT_CACHE_SUPPORTED:
+        if ismath or not cache_active():
             w, h, d = super().get_text_width_height_descent(s, prop, ismath)
             return (float(w), float(h), float(d))
         font = self._prepare_font(prop)
@@ -137,6 +181,8 @@ class TextCachingRenderer(RendererAgg):
         """The font's ascent, descent and line gap, which matplotlib >= 3.11 asks the renderer
         for before it lays out any text (and else reads from the font's tables itself, for
         every text at every draw: 0.2 ms each)."""
+        if not cache_active():  # None: matplotlib reads the tables itself
+            return (None, None, 0.0)
         size = prop.get_size_in_points()
         font = self._prepare_font(prop)
         key = (font, size, self.dpi)
