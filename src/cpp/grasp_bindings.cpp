@@ -19,8 +19,9 @@ using namespace nb::literals;
 
 // spatial_bindings.cpp: the tree constants of a flat_tree dictionary
 dexik::SpatialTreeConsts spatial_tree_from_dict(nb::dict d);
-// module.cpp: a task descriptor of dexik.solvers.fused (nv variables)
+// module.cpp: a task descriptor of dexik.solvers.fused (nv variables), a step's buffer layout
 dexik::TaskDesc parse_task_desc(nb::dict d, int nv);
+nb::dict step_layout_dict(const dexik::StepLayout& L);
 
 namespace {
 
@@ -139,20 +140,7 @@ struct PyGraspStep {
             std::vector<double>(K.data(), K.data() + K.shape(0)));
     }
 
-    nb::dict layout() const {
-        const dexik::StepLayout& L = plan->layout();
-        nb::dict d;
-        d["velocity"] = L.velocity;
-        d["header"] = L.header;
-        d["levels"] = L.levels;
-        d["tasks"] = L.tasks;
-        d["rows"] = L.rows;
-        d["size"] = L.size;
-        d["level_active"] = L.level_active;
-        d["level_relaxed"] = L.level_relaxed;
-        d["task_rows"] = L.task_rows;
-        return d;
-    }
+    nb::dict layout() const { return step_layout_dict(plan->layout()); }
 
     bool step(const CVec& x, const CVec& pose_d, const CVec& v_d, double dt, bool commit,
               I8Vec states, DOut out) {

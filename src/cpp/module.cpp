@@ -27,6 +27,22 @@ using CVec = nb::ndarray<const double, nb::ndim<1>, nb::c_contig, nb::device::cp
 using IVec = nb::ndarray<const std::int64_t, nb::ndim<1>, nb::c_contig, nb::device::cpu>;
 using OutVec = nb::ndarray<nb::numpy, double, nb::ndim<1>>;
 
+// the offsets of a step's output buffer, as dexik.solvers.fused reads them (also for
+// grasp_bindings.cpp)
+nb::dict step_layout_dict(const dexik::StepLayout& L) {
+    nb::dict d;
+    d["velocity"] = L.velocity;
+    d["header"] = L.header;
+    d["levels"] = L.levels;
+    d["tasks"] = L.tasks;
+    d["rows"] = L.rows;
+    d["size"] = L.size;
+    d["level_active"] = L.level_active;
+    d["level_relaxed"] = L.level_relaxed;
+    d["task_rows"] = L.task_rows;
+    return d;
+}
+
 namespace {
 
 OutVec to_numpy(const dexik::Vec& v) {
@@ -298,20 +314,7 @@ struct PyStepPlan {
         plan = std::make_unique<dexik::StepPlan>(grasp.c, std::move(descs), n_levels, opt);
     }
 
-    nb::dict layout() const {
-        const dexik::StepLayout& L = plan->layout();
-        nb::dict d;
-        d["velocity"] = L.velocity;
-        d["header"] = L.header;
-        d["levels"] = L.levels;
-        d["tasks"] = L.tasks;
-        d["rows"] = L.rows;
-        d["size"] = L.size;
-        d["level_active"] = L.level_active;
-        d["level_relaxed"] = L.level_relaxed;
-        d["task_rows"] = L.task_rows;
-        return d;
-    }
+    nb::dict layout() const { return step_layout_dict(plan->layout()); }
 
     bool step(const CVec& x, const CVec& pose_d, const CVec& v_d, double dt, bool commit,
               I8Vec states, OutBuf out) {

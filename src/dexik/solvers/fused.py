@@ -372,8 +372,13 @@ class FusedStep:
             raise UnsupportedError("more than one object pose task")
         self._descs = descs
         self._plan = _core.StepPlan(compiled._core, descs, len(self.level_names), options)
+        self._zeros3 = np.zeros(3)
+        self._init_layout()
+
+    def _init_layout(self) -> None:
+        """The buffer's offsets (``self._plan.layout()``) and the per-step bookkeeping."""
         lay = self._plan.layout()
-        self._nv = model.n_variables
+        self._nv = self.model.n_variables
         self._size = int(lay["size"])
         self._header = int(lay["header"])
         self._levels_at = int(lay["levels"])
@@ -391,7 +396,6 @@ class FusedStep:
             and t.mode == "track"
             and i not in outside
         ]
-        self._zeros3 = np.zeros(3)
         self._columns_of_watch()
         self.reason = ""
         #: set when an external task's rows changed shape or kind: the plan is built again

@@ -52,7 +52,7 @@ from dexik.solvers.fused import (
 )
 from dexik.tasks.object_pose import ObjectPoseTask
 from dexik.tasks.rows import TaskRows
-from dexik.tasks.task import FunctionTask, Task
+from dexik.tasks.task import Task
 
 logger = logging.getLogger(__name__)
 
@@ -163,39 +163,9 @@ class CompiledGraspStep(FusedStep):
         self._plan = _core.SpatialGraspStep(
             self._grasp, core_descs, len(self.level_names), options, pose_index, K
         )
-        self._init_layout()
-
-    def _init_layout(self) -> None:
-        """The buffer's offsets and the per-step bookkeeping (as :class:`FusedStep` keeps them)."""
-        lay = self._plan.layout()
-        self._nv = self.model.n_variables
-        self._size = int(lay["size"])
-        self._header = int(lay["header"])
-        self._levels_at = int(lay["levels"])
-        self._tasks_at = int(lay["tasks"])
-        self._active_at = [int(v) for v in lay["level_active"]]
-        self._relaxed_at = [int(v) for v in lay["level_relaxed"]]
-        self._rows_at = [int(v) for v in lay["task_rows"]]
-        self._states = np.zeros(len(self.tasks), dtype=np.int8)
-        outside = {i for i, _, _, _ in self._external}
-        self._thresholds = [
-            (i, t)
-            for i, t in enumerate(self.tasks)
-            if isinstance(t, FunctionTask)
-            and t._threshold_state is not None
-            and t.mode == "track"
-            and i not in outside
-        ]
         self._zeros12 = np.zeros(12)
         self._zeros6 = np.zeros(6)
-        self._columns_of_watch()
-        self.reason = ""
-        self.stale = False
-        self.last_external = {}
-        self.last_context = None
-        layout = self._record_layout()
-        self._record_columns = None if self._external else layout[0]
-        self._record_slots = layout[1]
+        self._init_layout()
 
     def step(
         self, x: FloatArray, t: float, dt: float, commit: bool
