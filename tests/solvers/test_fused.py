@@ -449,7 +449,7 @@ def test_set_target_and_rebinding_are_seen() -> None:
     _assert_same_step(a, b)
 
 
-@pytest.mark.parametrize("config", ["configs/bar_hqp.yaml", "configs/allegro_hqp.yaml"])
+@pytest.mark.parametrize("config", ["configs/bar_hqp.yaml", "configs/sphere_hqp.yaml"])
 def test_the_task_counters_stand_for_the_watched_attributes(config: str) -> None:
     """While no covered attribute is assigned on any task, ``changed()`` is one integer
     comparison; an assignment anywhere makes it compare the watched attributes again (an
