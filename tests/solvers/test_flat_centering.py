@@ -3,7 +3,8 @@ lexicographic optimum, and the cascades held to it.
 
 ``data/bar_hqp_flat_centering.npz`` holds the assembled level rows (``A, b, C, l, u, me, mi``),
 the state ``x`` and the fused step's velocity ``v`` of five control steps of
-``configs/bar_hqp.yaml`` (engine auto, dt 1 ms; t = 9.010, 9.250, 13.298, 13.334, 13.364 s).
+``configs/bar_hqp.yaml`` (engine auto, dt 1 ms; t = 9.010, 9.250, 13.298, 13.334, 13.364,
+13.340 s).
 The levels are: rate bounds (22 inequality rows), the object pose (12 equalities), q3 <= pi/2 and
 d13 >= 0.3 (2 inequality rows, both at their bound), centering (2 equalities, in conflict:
 residual ~2.1). At the optimum the rate bound of theta_3 and the two limit rows are active; on
@@ -14,18 +15,23 @@ centering task's value ``A_3 x`` by ~3e-10, which the minimum-norm level cannot 
 is frozen by then). An error of 1e-11..1e-10 in the levels above (a relaxation band) or a
 multiplier of the wrong sign of ~1e-9 accepted in the centering QP therefore moves the answer
 by 0.01..0.04. On these rows the cascade on quadprog (``HqpSolver("quadprog")``, the
-benchmarks' tight reference) stops 0.036..0.039 away at t >= 13.298 (an active set with qB3's
-rate bound whose multiplier is -1.8e-9, centering residual 6e-12 worse than the optimum), and
+benchmarks' tight reference) stops 0.036..0.039 away at t >= 13.298 (its centering QP accepted
+with a stationarity residual of 3.1e-10 under a certificate tolerance of 2.1e-9; its answer,
+moved onto its active face exactly, holds qB3's rate bound with a multiplier of -1.8e-9, and
+its centering residual is 6e-12 worse than the optimum's), and
 the suite's certified reference (:func:`hierarchy_suite.reference`, frozen bounds widened by
 1e-10) 0.013..0.021 away at t = 9.01, 9.25 (it meets the rate bound of theta_3 only to 1.5e-10).
+At t = 13.340 s the Python cascade on the default backend (DAQP) does the same as the quadprog
+one (0.038 away; its centering QP accepted with a stationarity residual of 2.1e-10 under a
+certificate tolerance of 2.1e-9): a strict xfail until that is fixed.
 
 The reference here, :func:`_exact_lexicographic`, shares no code with dexik: a primal
 active-set method in the full space, started at an exactly feasible point, whose every accepted
 face minimizer has stationarity and multiplier signs certified against its own round-off; it
 solves the centering level with the rows above held *exactly* (their optimal value is 0: every
-row is met), then the minimum norm with the centering value frozen. The compiled cascade and
-the Python cascade on the default backend are within 1.5e-6 of it (the 1e-11 band of their
-frozen rows, amplified ~1e5); the test holds them to 1e-5.
+row is met), then the minimum norm with the centering value frozen. The compiled cascade (and
+the fused step) are within 1.4e-6 of it on every case (the 1e-11 band of their frozen rows,
+amplified ~1e5); the test holds them to 1e-5.
 """
 
 from __future__ import annotations
@@ -178,13 +184,36 @@ def test_exact_reference_is_lexicographically_optimal(case: str) -> None:
 
 @pytest.mark.skipif(not compiled.available(), reason="dexik._core is not built")
 @pytest.mark.parametrize("case", CASES)
-def test_cascades_reach_the_exact_optimum(case: str) -> None:
+def test_compiled_cascade_reaches_the_exact_optimum(case: str) -> None:
     levels = _levels(case)
     x_ref = _exact_lexicographic(levels, DATA[f"{case}_v"])
-    rows = hs.to_rows(levels)
-    res = CompiledHqpSolver().solve(rows)
+    res = CompiledHqpSolver().solve(hs.to_rows(levels))
     assert res.info["engine"] == "compiled"
-    for v in (res.velocity, HqpSolver("default").solve(rows).velocity, DATA[f"{case}_v"]):
+    for v in (res.velocity, DATA[f"{case}_v"]):  # re-solved, and the fused step's own answer
         assert float(np.linalg.norm(v - x_ref)) <= 1e-5
         # the frozen rows' band: the hard rows met to 1e-11 (1 + |c x|)
         assert _violation(levels, v) <= 3e-11
+
+
+#: the step where the Python cascade on the default backend (DAQP) stops on the flat direction
+PYTHON_OFF = {
+    "c5": "t = 13.340 s: the Python cascade's centering QP is accepted with a "
+    "stationarity residual of 2.1e-10 (certificate tolerance 2.1e-9) and lands 0.038 away"
+}
+
+
+@pytest.mark.parametrize(
+    "case",
+    [
+        pytest.param(c, marks=pytest.mark.xfail(strict=True, reason=PYTHON_OFF[c]))
+        if c in PYTHON_OFF
+        else c
+        for c in CASES
+    ],
+)
+def test_python_cascade_reaches_the_exact_optimum(case: str) -> None:
+    levels = _levels(case)
+    x_ref = _exact_lexicographic(levels, DATA[f"{case}_v"])
+    v = HqpSolver("default").solve(hs.to_rows(levels)).velocity
+    assert _violation(levels, v) <= 3e-11
+    assert float(np.linalg.norm(v - x_ref)) <= 1e-5
