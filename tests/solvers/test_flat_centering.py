@@ -21,9 +21,12 @@ moved onto its active face exactly, holds qB3's rate bound with a multiplier of 
 its centering residual is 6e-12 worse than the optimum's), and
 the suite's certified reference (:func:`hierarchy_suite.reference`, frozen bounds widened by
 1e-10) 0.013..0.021 away at t = 9.01, 9.25 (it meets the rate bound of theta_3 only to 1.5e-10).
-At t = 13.340 s the Python cascade on the default backend (DAQP) does the same as the quadprog
+At t = 13.340 s the Python cascade on the default backend (DAQP) did the same as the quadprog
 one (0.038 away; its centering QP accepted with a stationarity residual of 2.1e-10 under a
-certificate tolerance of 2.1e-9): a strict xfail until that is fixed.
+certificate tolerance of 2.1e-9). ``qp_backends._certify`` now compares an answer certified
+with a stationarity residual above 1e-12 with the cold refinement's point (which reaches the
+optimum here) and keeps the lower objective: both Python cascades are held to the reference
+as the compiled one is.
 
 The reference here, :func:`_exact_lexicographic`, shares no code with dexik: a primal
 active-set method in the full space, started at an exactly feasible point, whose every accepted
@@ -195,25 +198,16 @@ def test_compiled_cascade_reaches_the_exact_optimum(case: str) -> None:
         assert _violation(levels, v) <= 3e-11
 
 
-#: the step where the Python cascade on the default backend (DAQP) stops on the flat direction
-PYTHON_OFF = {
-    "c5": "t = 13.340 s: the Python cascade's centering QP is accepted with a "
-    "stationarity residual of 2.1e-10 (certificate tolerance 2.1e-9) and lands 0.038 away"
-}
-
-
-@pytest.mark.parametrize(
-    "case",
-    [
-        pytest.param(c, marks=pytest.mark.xfail(strict=True, reason=PYTHON_OFF[c]))
-        if c in PYTHON_OFF
-        else c
-        for c in CASES
-    ],
-)
-def test_python_cascade_reaches_the_exact_optimum(case: str) -> None:
+@pytest.mark.parametrize("backend", ["default", "quadprog"])
+@pytest.mark.parametrize("case", CASES)
+def test_python_cascade_reaches_the_exact_optimum(case: str, backend: str) -> None:
+    """Before the cold-refinement comparison of ``qp_backends._certify``: 0.036..0.039 off on
+    quadprog at t = 13.298, 13.334, 13.364 s and 0.038 off on the default backend at 13.340 s
+    (their centering QPs accepted with stationarity residuals of 2e-10..3e-10)."""
+    if backend == "quadprog":
+        pytest.importorskip("quadprog")  # the [backends] extra
     levels = _levels(case)
     x_ref = _exact_lexicographic(levels, DATA[f"{case}_v"])
-    v = HqpSolver("default").solve(hs.to_rows(levels)).velocity
+    v = HqpSolver(backend).solve(hs.to_rows(levels)).velocity
     assert _violation(levels, v) <= 3e-11
     assert float(np.linalg.norm(v - x_ref)) <= 1e-5

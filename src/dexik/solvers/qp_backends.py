@@ -1205,7 +1205,50 @@ def _held_exactly(qp: LevelQP, v: FloatArray, lam: FloatArray) -> bool:
     return bool((gap <= 1e-9 * (1.0 + np.abs(bound))).all())
 
 
+#: a certified answer whose stationarity residual is above this (relative, as in
+#: :func:`kkt_certificate`) is compared with the cold refinement's (see :func:`_certify`)
+LOOSE_STATIONARITY = 1e-12
+
+
 def _certify(
+    qp: LevelQP, answer: QPAnswer, tol: float, unbiased: bool, polish: bool = True
+) -> tuple[FloatArray, FloatArray | None, bool] | None:
+    """The certified optimum from a backend's answer (:func:`_certify_first`), or, when that
+    answer passed the certificate with a stationarity residual above round-off
+    (:data:`LOOSE_STATIONARITY`), the cold refinement's point if it is certified too and its
+    objective is not higher. A residual of 1e-10 passes the certificate (``1e-9 s``), but on a
+    direction of curvature ~1e-17 (a lower task's rows nearly blind to a face of the frozen
+    rows: bar_hqp's centering at t = 13.340 s, one singular value 7e-9) it stands for a point
+    0.04 from the optimum whose objective is 1e-11 higher; the cold refinement, from the known
+    feasible point, reaches the optimum (residual 2e-16)
+    (``tests/solvers/test_flat_centering.py``)."""
+    first = _certify_first(qp, answer, tol, unbiased, polish)
+    if first is None or first[1] is None or not polish:
+        return first
+    v, lam = first[0], first[1]
+    h = qp.h if qp.h_true is None else qp.h_true
+    g = h * v + qp.f
+    scale = max(1.0, float(np.abs(g).max(initial=0.0)), float(np.abs(lam).max(initial=0.0)))
+    if qp.A.shape[0]:
+        g = g + qp.A.T @ lam
+    if float(np.abs(g).max(initial=0.0)) <= LOOSE_STATIONARITY * scale:
+        return first
+    cold = refine(qp, None, None)
+    if cold is None:
+        return first
+    v_c, lam_c = cold
+    if kkt_certificate(qp, v_c, lam_c) is not None or check_qp_answer(qp, v_c, tol=tol) is not None:
+        return first
+
+    def objective(x: FloatArray) -> float:
+        return float(0.5 * (h * x) @ x + qp.f @ x)
+
+    if objective(v_c) <= objective(v):
+        return v_c, lam_c, True
+    return first
+
+
+def _certify_first(
     qp: LevelQP, answer: QPAnswer, tol: float, unbiased: bool, polish: bool = True
 ) -> tuple[FloatArray, FloatArray | None, bool] | None:
     """The certified optimum from a backend's answer: ``(v, lam, refined)`` or None.
