@@ -37,6 +37,8 @@ BACKEND_MODULES = {
     "test_sweep",
     "test_warm_start",
     "test_cascade_roundoff",
+    "test_fused_declined",
+    "test_flat_centering",
 }
 
 
