@@ -39,36 +39,11 @@ from dexik.tasks.rate_bounds import RateBoundsTask
 from dexik.tasks.regularization import RegularizationTask
 from dexik.trajectory import Line, Pause, Trajectory
 from kin_helpers import planar_surfaces, random_grasp
+from step_compare import assert_same_step as _assert_same_step
+from step_compare import python_twin
 
 ROOT = Path(__file__).resolve().parents[2]
 pytestmark = pytest.mark.skipif(not compiled.available(), reason="dexik._core is not built")
-
-
-def _twin(controller: Controller) -> Controller:
-    """A controller on the same model, tasks and solver, on the Python path."""
-    return Controller(
-        controller.model,
-        controller.levels,
-        controller.solver,
-        level_names=controller.level_names,
-        engine="python",
-    )
-
-
-def _assert_same_step(a, b, tol: float = 1e-10) -> None:
-    """Two StepResults: velocity, status, reports."""
-    scale = 1.0 + float(np.abs(b.velocity).max())
-    assert float(np.abs(a.velocity - b.velocity).max()) <= tol * scale
-    assert a.status == b.status
-    assert a.method == b.method and a.backend == b.backend
-    assert len(a.levels) == len(b.levels)
-    for ra, rb in zip(a.levels, b.levels, strict=True):
-        assert ra.name == rb.name and ra.tasks == rb.tasks
-        assert ra.relaxed_rows == rb.relaxed_rows
-        assert ra.active_rows == rb.active_rows
-        for f in ("residual", "equality_residual", "inequality_violation"):
-            x, y = getattr(ra, f), getattr(rb, f)
-            assert abs(x - y) <= 1e-9 * (1.0 + abs(y)), (f, x, y)
 
 
 # --------------------------------------------------------------------------------------------
@@ -96,7 +71,7 @@ def test_case_study_closed_loop_equals_python_path(variant: str) -> None:
             np.testing.assert_allclose(a[key], b[key], rtol=1e-9, atol=1e-11, err_msg=key)
     # step by step along the Python trajectory: one fused result per state, to 1e-10
     ctrl = exp_f.controller
-    ref = _twin(ctrl)
+    ref = python_twin(ctrl)
     for k in range(0, python.steps - 1, 7):
         x, t = python.states[k], float(python.time[k])
         a = ctrl.step(x, t, 0.01, commit=False).result
@@ -129,7 +104,7 @@ def test_case_study_hqp_fused_against_the_python_cascade() -> None:
 
 def test_rk4_and_the_recorded_rows() -> None:
     exp = bar_experiment("hqp")
-    ref = _twin(exp.controller)
+    ref = python_twin(exp.controller)
     a = simulate(exp.controller, exp.x0, duration=0.2, dt=0.01, integrator="rk4")
     b = simulate(ref, exp.x0, duration=0.2, dt=0.01, integrator="rk4")
     np.testing.assert_allclose(a.states, b.states, rtol=0, atol=1e-10)
@@ -331,7 +306,7 @@ def test_random_stacks_equal_python_path(method: str) -> None:
             else ClikSolver("pinv", "augmented", activation=method.split("-")[1])
         )
         ctrl = Controller(model, levels, solver, engine="auto")
-        ref = _twin(ctrl)
+        ref = python_twin(ctrl)
         t, dt = float(rng.uniform(0, 1.5)), float(rng.choice([1e-3, 1e-2]))
         # both controllers share the task objects: the threshold states are set back before
         # the fused step and compared after it
@@ -427,7 +402,7 @@ def test_set_target_and_rebinding_are_seen() -> None:
     post = PostureTask([model.variable_names[0]], name="p", reference=0.0, gain=2.0)
     pose = ObjectPoseTask(_trajectory(np.random.default_rng(2)), gain=10.0)
     ctrl = Controller(model, [[pose], [post]], CompiledHqpSolver(), engine="auto")
-    ref = _twin(ctrl)
+    ref = python_twin(ctrl)
     for target in (0.0, 1.0, -0.5):
         post.set_target(target)
         a, b = ctrl.step(x0, 0.3, 0.01).result, ref.step(x0, 0.3, 0.01).result
@@ -568,7 +543,7 @@ def test_a_python_task_that_changes_its_rows_rebuilds_the_plan() -> None:
     )
     levels = [list(lv) for lv in exp.controller.levels] + [[user]]
     ctrl = Controller(model, levels, exp.controller.solver, engine="auto")
-    ref = _twin(ctrl)
+    ref = python_twin(ctrl)
     for m in (1, 1, 3, 3, 2, 2):  # a step whose rows change shape takes the Python path
         size["m"] = m
         a, b = ctrl.step(x0, 0.1, 0.01).result, ref.step(x0, 0.1, 0.01).result
@@ -578,7 +553,7 @@ def test_a_python_task_that_changes_its_rows_rebuilds_the_plan() -> None:
 
 def test_a_fallback_chain_and_copies_keep_the_fused_step() -> None:
     exp = bar_experiment("hqp", ["resolution.fallback=[clik-damped]"])
-    ref = _twin(exp.controller)
+    ref = python_twin(exp.controller)
     a = simulate(exp.controller, exp.x0, duration=0.3, dt=0.01)
     b = simulate(ref, exp.x0, duration=0.3, dt=0.01)
     assert exp.controller.fused_reason == ""

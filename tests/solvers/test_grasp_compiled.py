@@ -45,6 +45,7 @@ from dexik.tasks.rate_bounds import RateBoundsTask
 from dexik.tasks.regularization import RegularizationTask
 from dexik.trajectory import InterpolatedOrientation, Line, Pause, Trajectory
 from kin_helpers import random_spatial_hand, random_xi, spatial_surfaces
+from step_compare import assert_same_step, python_twin
 
 pytestmark = pytest.mark.skipif(not compiled.available(), reason="dexik._core is not built")
 ROOT = Path(__file__).resolve().parents[2]
@@ -67,29 +68,8 @@ ALLEGRO = pytest.param(
 )
 
 
-def _twin(controller: Controller) -> Controller:
-    return Controller(
-        controller.model,
-        controller.levels,
-        controller.solver,
-        level_names=controller.level_names,
-        engine="python",
-    )
-
-
 def _assert_same_step(a, b, tol: float = 1e-10) -> None:
-    scale = 1.0 + float(np.abs(b.velocity).max())
-    assert float(np.abs(a.velocity - b.velocity).max()) <= tol * scale
-    assert a.status == b.status
-    assert a.method == b.method and a.backend == b.backend
-    for ra, rb in zip(a.levels, b.levels, strict=True):
-        assert ra.name == rb.name and ra.tasks == rb.tasks
-        assert ra.relaxed_rows == rb.relaxed_rows
-        assert ra.active_rows == rb.active_rows
-        for f in ("residual", "equality_residual", "inequality_violation"):
-            # a residual moves with the velocity: ||A dv|| (random stacks reach |v| ~ 1e5)
-            x, y = getattr(ra, f), getattr(rb, f)
-            assert abs(x - y) <= 1e-9 * (1.0 + abs(y)) * scale, (f, x, y)
+    assert_same_step(a, b, tol, scaled_residuals=True)
 
 
 # --------------------------------------------------------------------------------------------
@@ -116,7 +96,7 @@ def test_config_runs_equal_the_python_path(config: str) -> None:
         assert list(a) == list(b), field  # the same columns, in the same order
         for key in a:
             np.testing.assert_allclose(a[key], b[key], rtol=1e-9, atol=1e-11, err_msg=key)
-    ref = _twin(ctrl)
+    ref = python_twin(ctrl)
     for k in range(0, python.steps - 1, 9):
         x, t = python.states[k], float(python.time[k])
         out_c = ctrl.step(x, t, exp_c.dt, commit=False)
@@ -282,7 +262,7 @@ def _random_trials(method: str, seed: int, trials: int) -> None:
         levels = _random_stack(rng, model, x, hqp)
         solver = CompiledHqpSolver() if hqp else ClikSolver("pinv", "augmented")
         ctrl = Controller(model, levels, solver, engine="auto")
-        ref = _twin(ctrl)
+        ref = python_twin(ctrl)
         t, dt = float(rng.uniform(0, 1.2)), 0.01
         stateful = [
             task._threshold_state for task in ctrl.tasks if getattr(task, "_threshold_state", None)
@@ -326,7 +306,7 @@ def test_a_mixed_stack_and_new_targets_and_gains() -> None:
     levels = [list(lv) for lv in c.levels] + [[user]]
     names = [*c.level_names, "user"]
     ctrl = Controller(model, levels, c.solver, level_names=names, engine="auto")
-    ref = _twin(ctrl)
+    ref = python_twin(ctrl)
     h_c = simulate(ctrl, x0, duration=0.3, dt=exp.dt, integrator="rk4")
     h_p = simulate(ref, x0, duration=0.3, dt=exp.dt, integrator="rk4")
     assert ctrl.fused_reason == "" and ctrl._fused is not None and ctrl._fused._external
@@ -369,7 +349,7 @@ def test_a_state_the_compiled_model_refuses_takes_the_python_path() -> None:
     c = exp.controller
     x = exp.x0.copy()
     x[c.model.index("theta2_1")] = math.pi / 2 - 1e-4
-    ref = _twin(c)
+    ref = python_twin(c)
     with warnings.catch_warnings(record=True) as seen:
         warnings.simplefilter("always")
         a = c.step(x, 0.0, exp.dt).result
