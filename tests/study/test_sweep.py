@@ -245,6 +245,36 @@ def test_bad_study_files_give_located_errors(
     assert message in str(info.value)
 
 
+_BOMB = "".join(
+    f"{k}: &{k} [{', '.join([f'*{prev}' if prev else '1'] * 10)}]\n"
+    for prev, k in zip(["", "a", "b", "c", "d", "e"], "abcdef", strict=True)
+)
+HOSTILE = [
+    (
+        "base: !!python/object/apply:os.system ['true']\n",
+        "1:7",
+        "python tags are never constructed",
+    ),
+    (_BOMB + "base: x.yaml\n", "6:8", "alias bomb"),
+    ("base: &a [*a]\n", "1:11", "recursive alias"),
+    ("base: x.yaml\nbase: y.yaml\n", "2:1", "duplicate key 'base'"),
+    ("base:\n" + "  - " * 200 + "x\n", None, "nest"),
+]
+
+
+@pytest.mark.parametrize(("text", "where", "message"), HOSTILE)
+def test_study_files_are_read_with_the_configs_guards(
+    tmp_path: Path, text: str, where: str | None, message: str
+) -> None:
+    """A study file goes through dexik's safe loader: no tag constructed, alias bombs,
+    recursive aliases, duplicate keys and deep nesting refused, located."""
+    path = write(tmp_path, "hostile.yaml", text)
+    with pytest.raises(ConfigError) as info:
+        load_study(path)
+    assert str(info.value).startswith(f"{path}:{where or ''}"), str(info.value)
+    assert message in str(info.value)
+
+
 def test_a_bad_key_path_is_located_in_the_study_before_anything_runs(tmp_path: Path) -> None:
     path = write(tmp_path, "s.yaml", f"base: {BAR_HQP}\ngrid:\n  simulation.dtt: [0.1, 0.2]\n")
     study = load_study(path)

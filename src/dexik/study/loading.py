@@ -1,11 +1,11 @@
-"""Reading a study file: ruamel.yaml's round-trip loader (for the line and column of every key and
-item), pydantic validation (:mod:`dexik.study.spec`), and errors as
+"""Reading a study file: dexik's safe YAML loader (:func:`dexik.config.yamlio.load_yaml`: the line
+and column of every key and item, no tag ever constructed, alias bombs, deep nesting, duplicate
+keys and oversized files refused), pydantic validation (:mod:`dexik.study.spec`), and errors as
 :class:`dexik.exceptions.ConfigError` naming ``file:line:column: key.path: reason``.
 """
 
 from __future__ import annotations
 
-import io
 import re
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -13,10 +13,8 @@ from pathlib import Path
 from typing import Any
 
 from pydantic import ValidationError
-from ruamel.yaml import YAML
-from ruamel.yaml.comments import CommentedMap, CommentedSeq
-from ruamel.yaml.error import MarkedYAMLError
 
+from dexik.config.yamlio import Node, load_yaml
 from dexik.exceptions import ConfigError
 from dexik.study.expressions import template_names
 from dexik.study.spec import Study
@@ -26,11 +24,11 @@ MAX_BYTES = 1 << 20
 
 @dataclass(frozen=True)
 class Located:
-    """A validated study with the file it came from and its round-trip tree (for locations)."""
+    """A validated study with the file it came from and its loaded tree (for locations)."""
 
     study: Study
     path: Path
-    tree: Any
+    tree: Node
 
     def where(self, loc: Sequence[str | int]) -> tuple[int | None, int | None]:
         """1-based (line, column) of the deepest node along ``loc`` that exists in the file."""
@@ -56,47 +54,19 @@ def key_path(loc: Sequence[str | int]) -> str:
     return out
 
 
-def locate(tree: Any, loc: Sequence[str | int]) -> tuple[int | None, int | None]:
+def locate(tree: Node, loc: Sequence[str | int]) -> tuple[int | None, int | None]:
+    """1-based (line, column) of the deepest key or item along ``loc`` that exists in ``tree``."""
     node = tree
-    line: int | None = None
-    column: int | None = None
-    if isinstance(node, (CommentedMap, CommentedSeq)):
-        line, column = node.lc.line + 1, node.lc.col + 1
+    line, column = node.line, node.column
     for part in loc:
-        if isinstance(node, CommentedMap) and part in node:
-            kl, kc = node.lc.key(part)
-            line, column = kl + 1, kc + 1
-            node = node[part]
-        elif isinstance(node, CommentedSeq) and isinstance(part, int) and 0 <= part < len(node):
-            il, ic = node.lc.item(part)
-            line, column = il + 1, ic + 1
-            node = node[part]
+        if node.is_mapping and part in node:
+            _, line, column = node.key_location(part)
+        elif node.is_sequence and isinstance(part, int) and 0 <= part < len(node):
+            line, column = node[part].line, node[part].column
         else:
             break
+        node = node[part]
     return line, column
-
-
-def _plain(node: Any, path: str) -> Any:
-    """Round-trip containers to plain dicts and lists; refuse tags (nothing is constructed)."""
-    tag = getattr(getattr(node, "tag", None), "value", None)
-    if tag is not None and tag.startswith("!"):
-        raise ConfigError(f"tag {tag} is not allowed in a study file", path=path)
-    if isinstance(node, CommentedMap):
-        return {
-            str(k) if not isinstance(k, (int, float)) else k: _plain(v, path)
-            for k, v in node.items()
-        }
-    if isinstance(node, CommentedSeq):
-        return [_plain(v, path) for v in node]
-    if isinstance(node, str):
-        return str(node)
-    if isinstance(node, bool):
-        return bool(node)
-    if isinstance(node, int):
-        return int(node)
-    if isinstance(node, float):
-        return float(node)
-    return node
 
 
 _HINTS = {
@@ -157,42 +127,15 @@ def _allowed(loc: Sequence[str | int]) -> list[str]:
 def load_study(path: str | Path) -> Located:
     """Read and validate a study file; every error is a located :class:`ConfigError`."""
     path = Path(path)
-    try:
-        raw = path.read_bytes()
-    except OSError as exc:
-        raise ConfigError(f"cannot read the study file: {exc.strerror}", path=str(path)) from None
-    if len(raw) > MAX_BYTES:
-        raise ConfigError(f"study file is {len(raw)} bytes; at most {MAX_BYTES}", path=str(path))
-    try:
-        text = raw.decode("utf-8")
-    except UnicodeDecodeError as exc:
-        raise ConfigError(
-            f"not UTF-8 text ({exc.reason} at byte {exc.start})", path=str(path)
-        ) from None
-    yaml = YAML(typ="rt", pure=True)
-    yaml.allow_duplicate_keys = False
-    try:
-        tree = yaml.load(io.StringIO(text))
-    except MarkedYAMLError as exc:
-        mark = exc.problem_mark or exc.context_mark
-        line = mark.line + 1 if mark is not None else None
-        column = mark.column + 1 if mark is not None else None
-        reason = f"{exc.problem or exc.context}"
-        if exc.context and exc.problem:
-            reason = f"{exc.context}: {exc.problem}"
-        raise ConfigError(
-            f"YAML syntax: {reason}", path=str(path), line=line, column=column
-        ) from None
-    except Exception as exc:  # ruamel's other errors (e.g. duplicate keys, recursion)
-        raise ConfigError(f"YAML: {exc}", path=str(path)) from None
-    if not isinstance(tree, CommentedMap):
+    tree = load_yaml(path, max_bytes=MAX_BYTES)
+    if not tree.is_mapping:
         raise ConfigError(
             "a study file is a mapping with 'base' or 'bases', and 'set', 'grid', 'random'",
             path=str(path),
             line=1,
             column=1,
         )
-    data = _plain(tree, str(path))
+    data = tree.to_python()
     try:
         study = Study.model_validate(data)
     except ValidationError as exc:
