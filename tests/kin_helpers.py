@@ -160,3 +160,14 @@ def random_grasp(
     model = GraspModel(hand, contacts)
     x = model.initial_state(rng.uniform(-1.5, 1.5, hand.n_joints))
     return model, x
+
+
+def has_robot_data() -> bool:
+    """Whether example-robot-data (the [peers] extra: the Allegro URDF) is installed."""
+    from importlib.metadata import PackageNotFoundError, distribution
+
+    try:
+        distribution("example-robot-data")
+    except PackageNotFoundError:
+        return False
+    return True

@@ -19,8 +19,10 @@ using namespace nb::literals;
 
 // spatial_bindings.cpp: the tree constants of a flat_tree dictionary
 dexik::SpatialTreeConsts spatial_tree_from_dict(nb::dict d);
-// module.cpp: a task descriptor of dexik.solvers.fused (nv variables), a step's buffer layout
+// module.cpp: a task descriptor of dexik.solvers.fused (nv variables), a step plan's options, a
+// step's buffer layout
 dexik::TaskDesc parse_task_desc(nb::dict d, int nv);
+dexik::StepOptions parse_step_options(nb::dict o);
 nb::dict step_layout_dict(const dexik::StepLayout& L);
 
 namespace {
@@ -119,19 +121,7 @@ struct PyGraspStep {
 
     PyGraspStep(const PySpatialGrasp& grasp, nb::list tasks, int n_levels, nb::dict o,
                 int pose_task, const CVec& K) {
-        dexik::StepOptions opt;
-        opt.hqp = nb::cast<bool>(o["hqp"]);
-        opt.cascade.damping = 0.0;
-        opt.cascade.rank_tol = nb::cast<double>(o["rank_tol"]);
-        opt.cascade.band = nb::cast<double>(o["band"]);
-        opt.cascade.tolerance = nb::cast<double>(o["tolerance"]);
-        opt.cascade.min_norm = nb::cast<bool>(o["min_norm"]);
-        opt.cascade.unconstrained_first = nb::cast<bool>(o["unconstrained_first"]);
-        opt.rcond = nb::cast<double>(o["rcond"]);
-        opt.clik_tol = nb::cast<double>(o["clik_tol"]);
-        opt.continuous = nb::cast<bool>(o["continuous"]);
-        opt.cascade.householder_levels =
-            o.contains("householder_levels") && nb::cast<bool>(o["householder_levels"]);
+        const dexik::StepOptions opt = parse_step_options(o);
         std::vector<dexik::TaskDesc> descs;
         for (nb::handle h : tasks)
             descs.push_back(parse_task_desc(nb::cast<nb::dict>(h), grasp.c.nv));

@@ -294,21 +294,30 @@ dexik::TaskDesc task_desc(nb::dict d, int nv) {
     return t;
 }
 
+// the options of a step plan, from dexik.solvers.fused's resolver options (householder_levels:
+// CascadeOptions' default where the dictionary does not give it)
+dexik::StepOptions step_options(nb::dict o) {
+    dexik::StepOptions opt;
+    opt.hqp = nb::cast<bool>(o["hqp"]);
+    opt.cascade.damping = 0.0;
+    opt.cascade.rank_tol = nb::cast<double>(o["rank_tol"]);
+    opt.cascade.band = nb::cast<double>(o["band"]);
+    opt.cascade.tolerance = nb::cast<double>(o["tolerance"]);
+    opt.cascade.min_norm = nb::cast<bool>(o["min_norm"]);
+    opt.cascade.unconstrained_first = nb::cast<bool>(o["unconstrained_first"]);
+    opt.rcond = nb::cast<double>(o["rcond"]);
+    opt.clik_tol = nb::cast<double>(o["clik_tol"]);
+    opt.continuous = nb::cast<bool>(o["continuous"]);
+    if (o.contains("householder_levels"))
+        opt.cascade.householder_levels = nb::cast<bool>(o["householder_levels"]);
+    return opt;
+}
+
 struct PyStepPlan {
     std::unique_ptr<dexik::StepPlan> plan;
 
     PyStepPlan(const PyPlanarGrasp& grasp, nb::list tasks, int n_levels, nb::dict o) {
-        dexik::StepOptions opt;
-        opt.hqp = nb::cast<bool>(o["hqp"]);
-        opt.cascade.damping = 0.0;
-        opt.cascade.rank_tol = nb::cast<double>(o["rank_tol"]);
-        opt.cascade.band = nb::cast<double>(o["band"]);
-        opt.cascade.tolerance = nb::cast<double>(o["tolerance"]);
-        opt.cascade.min_norm = nb::cast<bool>(o["min_norm"]);
-        opt.cascade.unconstrained_first = nb::cast<bool>(o["unconstrained_first"]);
-        opt.rcond = nb::cast<double>(o["rcond"]);
-        opt.clik_tol = nb::cast<double>(o["clik_tol"]);
-        opt.continuous = nb::cast<bool>(o["continuous"]);
+        const dexik::StepOptions opt = step_options(o);
         std::vector<dexik::TaskDesc> descs;
         for (nb::handle h : tasks) descs.push_back(task_desc(nb::cast<nb::dict>(h), grasp.c.nv));
         plan = std::make_unique<dexik::StepPlan>(grasp.c, std::move(descs), n_levels, opt);
@@ -335,6 +344,7 @@ struct PyStepPlan {
 
 // for grasp_bindings.cpp: a task descriptor of dexik.solvers.fused
 dexik::TaskDesc parse_task_desc(nb::dict d, int nv) { return task_desc(d, nv); }
+dexik::StepOptions parse_step_options(nb::dict o) { return step_options(o); }
 
 NB_MODULE(_core, m) {
     m.doc() = "dexik's compiled core: the HQP cascade with its own certified active-set QP, and "

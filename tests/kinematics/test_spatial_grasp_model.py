@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import math
 import warnings
-from importlib.metadata import PackageNotFoundError, distribution
 from pathlib import Path
 
 import numpy as np
@@ -26,18 +25,17 @@ from dexik.kinematics.contact import Contact
 from dexik.kinematics.grasp import GraspModel
 from dexik.kinematics.grasp_compiled import CompiledSpatialGrasp, unsupported_reason
 from dexik.kinematics.surface import Cylinder, Plane, Sphere, UserChart
-from kin_helpers import FD_TOL, fd_twist, random_spatial_hand, random_xi, spatial_surfaces
+from kin_helpers import (
+    FD_TOL,
+    fd_twist,
+    has_robot_data,
+    random_spatial_hand,
+    random_xi,
+    spatial_surfaces,
+)
 
 TOL = 1e-12
 ROOT = Path(__file__).resolve().parents[2]
-
-
-def _has_robot_data() -> bool:
-    try:
-        distribution("example-robot-data")
-    except PackageNotFoundError:
-        return False
-    return True
 
 
 def _mixed_grasp(rng: np.random.Generator, kinds: list[str]) -> tuple[GraspModel, np.ndarray]:
@@ -132,7 +130,7 @@ def _config_states(name: str, count: int, rng: np.random.Generator):
             "allegro_hqp.yaml",
             marks=[
                 pytest.mark.peers,
-                pytest.mark.skipif(not _has_robot_data(), reason="needs example-robot-data"),
+                pytest.mark.skipif(not has_robot_data(), reason="needs example-robot-data"),
             ],
         ),
     ],

@@ -464,6 +464,25 @@ def judge(h: Hierarchy, x_ref: np.ndarray, x: np.ndarray) -> str:
     return "optimal"
 
 
+def split_levels(
+    A: np.ndarray,
+    b: np.ndarray,
+    C: np.ndarray,
+    l: np.ndarray,
+    u: np.ndarray,
+    me: np.ndarray,
+    mi: np.ndarray,
+) -> list[Level]:
+    """The levels of stacked rows: level k holds the next ``me[k]`` rows of ``A, b`` and the next
+    ``mi[k]`` rows of ``C, l, u`` (the layout of the captured fixtures under ``data/``)."""
+    out, ia, ic = [], 0, 0
+    for k in range(me.size):
+        sa, sc = slice(ia, ia + me[k]), slice(ic, ic + mi[k])
+        out.append((A[sa], b[sa], C[sc], l[sc], u[sc]))
+        ia, ic = ia + me[k], ic + mi[k]
+    return out
+
+
 def to_rows(levels: list[Level]) -> list:
     """The levels as dexik ``LevelRows`` (one equality and one inequality task per level)."""
     from dexik.tasks.rows import LevelRows, TaskRows

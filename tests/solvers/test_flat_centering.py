@@ -54,13 +54,7 @@ CASES = [f"c{j}" for j in range(int(DATA["count"]))]
 
 
 def _levels(case: str) -> list[hs.Level]:
-    A, b, C, l, u, me, mi = (DATA[f"{case}_{n}"] for n in ("A", "b", "C", "l", "u", "me", "mi"))
-    out, ia, ic = [], 0, 0
-    for k in range(me.size):
-        sa, sc = slice(ia, ia + me[k]), slice(ic, ic + mi[k])
-        out.append((A[sa], b[sa], C[sc], l[sc], u[sc]))
-        ia, ic = ia + me[k], ic + mi[k]
-    return out
+    return hs.split_levels(*(DATA[f"{case}_{n}"] for n in ("A", "b", "C", "l", "u", "me", "mi")))
 
 
 def _null(M: np.ndarray, n: int) -> np.ndarray:

@@ -40,13 +40,7 @@ def _flat(case: str) -> tuple:
 
 
 def _levels(flat: tuple) -> list[hs.Level]:
-    A, b, C, l, u, me, mi = flat
-    out, ia, ic = [], 0, 0
-    for k in range(me.size):
-        sa, sc = slice(ia, ia + me[k]), slice(ic, ic + mi[k])
-        out.append((A[sa], b[sa], C[sc], l[sc], u[sc]))
-        ia, ic = ia + me[k], ic + mi[k]
-    return out
+    return hs.split_levels(*flat)
 
 
 def _core(case: str) -> tuple[bool, np.ndarray | None, str]:

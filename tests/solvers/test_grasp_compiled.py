@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import math
 import warnings
-from importlib.metadata import PackageNotFoundError, distribution
 from pathlib import Path
 
 import numpy as np
@@ -44,26 +43,18 @@ from dexik.tasks.posture import PostureTask
 from dexik.tasks.rate_bounds import RateBoundsTask
 from dexik.tasks.regularization import RegularizationTask
 from dexik.trajectory import InterpolatedOrientation, Line, Pause, Trajectory
-from kin_helpers import random_spatial_hand, random_xi, spatial_surfaces
+from kin_helpers import has_robot_data, random_spatial_hand, random_xi, spatial_surfaces
 from step_compare import assert_same_step, python_twin
 
 pytestmark = pytest.mark.skipif(not compiled.available(), reason="dexik._core is not built")
 ROOT = Path(__file__).resolve().parents[2]
 
 
-def _has_robot_data() -> bool:
-    try:
-        distribution("example-robot-data")
-    except PackageNotFoundError:
-        return False
-    return True
-
-
 ALLEGRO = pytest.param(
     "allegro_hqp.yaml",
     marks=[
         pytest.mark.peers,
-        pytest.mark.skipif(not _has_robot_data(), reason="needs example-robot-data"),
+        pytest.mark.skipif(not has_robot_data(), reason="needs example-robot-data"),
     ],
 )
 

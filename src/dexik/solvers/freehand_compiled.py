@@ -58,7 +58,7 @@ from dexik.kinematics.spatial_compiled import available as _tree_available
 from dexik.kinematics.spatial_compiled import flat_tree
 from dexik.kinematics.urdf import MimicHand
 from dexik.solvers.hqp import HqpSolver
-from dexik.solvers.result import LevelReport, StepResult
+from dexik.solvers.result import LazyStepResult, LevelReport, StepResult
 from dexik.tasks.activation import Constant
 from dexik.tasks.frame import FrameOrientationTask, FramePositionTask
 from dexik.tasks.joint_limit import JointLimitTask
@@ -389,7 +389,7 @@ class CompiledFreeHandStep:
         }
 
 
-class FreeHandStepResult(StepResult):
+class FreeHandStepResult(LazyStepResult):
     """The :class:`StepResult` of a compiled free-hand step: ``velocity``, ``status`` and the
     times at once (``build_time``: the core's kinematics and task rows, ``solve_time``: its
     cascade and reports), ``levels`` and ``info`` built from the core's buffer on first access
@@ -436,29 +436,13 @@ class FreeHandStepResult(StepResult):
     def solve_time(self, value: float) -> None:
         self.__dict__["_solve_time"] = value
 
-    @property
-    def levels(self) -> list[LevelReport]:
-        cached = self.__dict__.get("_levels")
-        if cached is None:
-            step, buf = self.__dict__["_source"]
-            cached = self.__dict__["_levels"] = step._level_reports(buf)
-        return cached
+    def _level_reports(self) -> list[LevelReport]:
+        step, buf = self.__dict__["_source"]
+        return step._level_reports(buf)
 
-    @levels.setter
-    def levels(self, value: list[LevelReport]) -> None:
-        self.__dict__["_levels"] = value
-
-    @property
-    def info(self) -> dict[str, object]:
-        cached = self.__dict__.get("_info")
-        if cached is None:
-            step, buf = self.__dict__["_source"]
-            cached = self.__dict__["_info"] = step._info(buf, self.solve_time)
-        return cached
-
-    @info.setter
-    def info(self, value: dict[str, object]) -> None:
-        self.__dict__["_info"] = value
+    def _info(self) -> dict[str, object]:
+        step, buf = self.__dict__["_source"]
+        return step._info(buf, self.solve_time)
 
     def __reduce__(self) -> tuple[Any, ...]:
         return (

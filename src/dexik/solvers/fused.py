@@ -57,7 +57,7 @@ import numpy as np
 from dexik._types import FloatArray
 from dexik.kinematics.grasp import GraspModel
 from dexik.kinematics.planar_compiled import CompiledPlanarGraspEvaluator, compile_evaluator
-from dexik.solvers.result import LevelReport, StepResult
+from dexik.solvers.result import LazyStepResult, LevelReport
 from dexik.tasks.activation import Constant, GainLaw, Ramp, Saturating, SmoothStep
 from dexik.tasks.centering import CenteringTask
 from dexik.tasks.contact_patch import ContactPatchTask
@@ -445,11 +445,7 @@ class FusedStep:
         x = self.model.check_x(x)
         if x.dtype != np.float64 or not x.flags.c_contiguous:
             x = np.ascontiguousarray(x, dtype=np.float64)
-        pose = self._pose_task
-        if pose is not None:
-            pose_d, v_d = pose.trajectory.sample(t)
-        else:
-            pose_d = v_d = self._zeros3
+        pose_d, v_d = self._target(t)
         states = self._states
         for i, task in self._thresholds:
             states[i] = task._threshold_state.active  # type: ignore[union-attr]
@@ -463,8 +459,19 @@ class FusedStep:
             for i, task in self._thresholds:
                 task._threshold_state.active = bool(states[i])  # type: ignore[union-attr]
         h = self._header
-        head = out[h : h + 8].tolist()
+        return self._result(out, out[h : h + 8].tolist())
+
+    def _result(self, out: FloatArray, head: list[float]) -> FusedStepResult:
+        """The result object of a step (its buffer ``out``, the header values ``head``)."""
         return FusedStepResult(self, out, head)
+
+    def _target(self, t: float) -> tuple[FloatArray, FloatArray]:
+        """The object's desired pose and twist at ``t`` as the plan takes them (zeros without
+        an object pose task)."""
+        pose = self._pose_task
+        if pose is None:
+            return self._zeros3, self._zeros3
+        return pose.trajectory.sample(t)  # type: ignore[return-value]
 
     def _external_rows(
         self, x: FloatArray, t: float, dt: float, commit: bool, out: FloatArray
@@ -525,7 +532,7 @@ class FusedStep:
         return tuple(cols), np.array(slots, dtype=np.intp)
 
 
-class FusedStepResult(StepResult):
+class FusedStepResult(LazyStepResult):
     """A :class:`StepResult` of the fused step: ``levels`` and ``info`` are built from the
     step's buffer on first access (both may be assigned, as on a plain result)."""
 
@@ -545,30 +552,6 @@ class FusedStepResult(StepResult):
         if plan._external:  # the Python tasks' rows of this step (the plan keeps the last)
             d["_external_rows"] = plan.last_external
 
-    # levels and info: lazy ----------------------------------------------------------------
-    @property
-    def levels(self) -> list[LevelReport]:
-        cached = self.__dict__.get("_levels")
-        if cached is None:
-            cached = self.__dict__["_levels"] = self._level_reports()
-        return cached
-
-    @levels.setter
-    def levels(self, value: list[LevelReport]) -> None:
-        self.__dict__["_levels"] = value
-
-    @property
-    def info(self) -> dict[str, object]:
-        cached = self.__dict__.get("_info")
-        if cached is None:
-            cached = self.__dict__["_info"] = self._info()
-        return cached
-
-    @info.setter
-    def info(self, value: dict[str, object]) -> None:
-        self.__dict__["_info"] = value
-
-    # ---------------------------------------------------------------------------------------
     @property
     def record_columns(self) -> tuple[tuple[int, str], ...] | None:
         """``(dictionary, key)`` of every recorded value (RESIDUALS, GAINS or TASKS); None for

@@ -167,35 +167,16 @@ class CompiledGraspStep(FusedStep):
         self._zeros6 = np.zeros(6)
         self._init_layout()
 
-    def step(
-        self, x: FloatArray, t: float, dt: float, commit: bool
-    ) -> CompiledGraspStepResult | None:
-        """The step at state ``x``, time ``t``; None where the Python path must take it
-        (``self.reason`` says why)."""
-        x = self.model.check_x(x)
-        if x.dtype != np.float64 or not x.flags.c_contiguous:
-            x = np.ascontiguousarray(x, dtype=np.float64)
+    def _target(self, t: float) -> tuple[FloatArray, FloatArray]:
+        """The object's desired pose as ``(p, R row-major)`` (12 values) and twist (6)."""
         pose = self._pose_task
-        if pose is not None:
-            (p_d, R_d), v_d = pose.trajectory.sample_spatial(t)
-            pose_d = np.concatenate((p_d, R_d.reshape(-1)))
-            v_d = np.ascontiguousarray(v_d, dtype=np.float64)
-        else:
-            pose_d, v_d = self._zeros12, self._zeros6
-        states = self._states
-        for i, task in self._thresholds:
-            states[i] = task._threshold_state.active  # type: ignore[union-attr]
-        out = np.empty(self._size)
-        if self._external and not self._external_rows(x, t, dt, commit, out):
-            return None
-        if not self._plan.step(x, pose_d, v_d, float(dt), bool(commit), states, out):
-            self.reason = self._plan.reason
-            return None
-        if commit:
-            for i, task in self._thresholds:
-                task._threshold_state.active = bool(states[i])  # type: ignore[union-attr]
-        h = self._header
-        return CompiledGraspStepResult(self, out, out[h : h + 8].tolist())
+        if pose is None:
+            return self._zeros12, self._zeros6
+        (p_d, R_d), v_d = pose.trajectory.sample_spatial(t)
+        return np.concatenate((p_d, R_d.reshape(-1))), np.ascontiguousarray(v_d, dtype=np.float64)
+
+    def _result(self, out: FloatArray, head: list[float]) -> CompiledGraspStepResult:
+        return CompiledGraspStepResult(self, out, head)
 
 
 class CompiledGraspStepResult(FusedStepResult):

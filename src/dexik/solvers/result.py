@@ -66,6 +66,40 @@ class StepResult:
     info: dict[str, object] = field(default_factory=dict)
 
 
+class LazyStepResult(StepResult):
+    """A :class:`StepResult` of a compiled step whose ``levels`` and ``info`` are built from the
+    step's buffer on first access (:meth:`_level_reports`, :meth:`_info`); both may be assigned,
+    as on a plain result. The subclass fills the other fields into ``__dict__``."""
+
+    def _level_reports(self) -> list[LevelReport]:
+        raise NotImplementedError
+
+    def _info(self) -> dict[str, object]:
+        raise NotImplementedError
+
+    @property
+    def levels(self) -> list[LevelReport]:
+        cached = self.__dict__.get("_levels")
+        if cached is None:
+            cached = self.__dict__["_levels"] = self._level_reports()
+        return cached
+
+    @levels.setter
+    def levels(self, value: list[LevelReport]) -> None:
+        self.__dict__["_levels"] = value
+
+    @property
+    def info(self) -> dict[str, object]:
+        cached = self.__dict__.get("_info")
+        if cached is None:
+            cached = self.__dict__["_info"] = self._info()
+        return cached
+
+    @info.setter
+    def info(self, value: dict[str, object]) -> None:
+        self.__dict__["_info"] = value
+
+
 def _inequality_positions(level: LevelRows) -> set[int]:
     """Positions of the inequality rows among the level's active rows, stacked in task order
     (the positions ``LevelReport.relaxed_rows`` counts in)."""
