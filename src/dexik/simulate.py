@@ -44,7 +44,6 @@ from dexik.solvers.freehand_compiled import (
     unsupported_reason,
 )
 from dexik.solvers.fused import (
-    STATUS_NAMES,
     FusedStep,
     FusedStepResult,
     compile_step,
@@ -290,11 +289,13 @@ class Controller:
             elif isinstance(fused, CompiledFreeHandStep):
                 out = fused.step(x, dt)
                 if out is not None:
+                    self.fused_reason = ""
                     return _FreeHandOutput(out, self, x, t, dt, commit)
                 self.fused_reason = f"step declined: {fused.last_failure}"
             else:
                 res = fused.step(x, t, dt, commit)
                 if res is not None:
+                    self.fused_reason = ""
                     return _FusedOutput(res, self.model, x, t, dt, commit)
                 self.fused_reason = f"step declined: {fused.reason}"
                 if fused.last_context is not None and fused.last_context.commit == commit:
@@ -337,6 +338,7 @@ class Controller:
         if type(fused) is CompiledFreeHandStep and self._fused_step(x, t, dt) is fused:
             result = fused.step(x, dt)
             if result is not None:
+                self.fused_reason = ""
                 return result
         return self.step(x, t, dt, commit=commit).result
 
@@ -741,7 +743,7 @@ def simulate(
             rec.step("failed", None, time.perf_counter() - t0)
         else:
             if advanced is not None:
-                status = STATUS_NAMES[int(advanced.last_out[advanced._header + 1])]
+                status = advanced.status(advanced.last_out)
                 rec.step_advanced(status, time.perf_counter() - t0, advanced)
                 method, backend = advanced.method, advanced.backend
                 advanced = None
@@ -785,19 +787,20 @@ def _advance(
 ) -> tuple[FusedStep | None, StepOutput | None, FloatArray]:
     """One committed explicit-Euler step at ``(x, t)``: ``controller.step`` then
     :func:`_integrate`, to the bit, taken by :meth:`FusedStep.advance` while the fused planar
-    step or the spatial grasp step (:data:`_ADVANCING`) of a stack of built-in tasks is in use (no result object: the step is in the plan's
-    buffer; returned as ``(plan, None, x_next)``), else as :func:`simulate` takes any step
-    (``(None, output, x_next)``)."""
+    step or the spatial grasp step (:data:`_ADVANCING`) of a stack of built-in tasks is in use
+    (no result object: the step is in the plan's buffer; returned as ``(plan, None, x_next)``),
+    else as :func:`simulate` takes any step (``(None, output, x_next)``)."""
     if controller.engine != "python":
         fused = controller._fused_step(x, t, dt)
         if (
             isinstance(fused, FusedStep)
             and type(fused) in _ADVANCING
-            and fused._record_columns is not None
+            and fused.record_columns is not None
         ):
             x_next = np.empty(x.shape[0])
             code = fused.advance(x, t, dt, True, x_next)
             if code == 1:
+                controller.fused_reason = ""
                 return fused, None, x_next
             if code == 2:
                 raise NumericalError(f"the state became non-finite at t = {t + dt:.6g}")

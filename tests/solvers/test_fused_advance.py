@@ -96,12 +96,23 @@ def test_a_declined_step_takes_the_python_path_as_in_the_general_loop(monkeypatc
     decline_at(monkeypatch, FusedStep, 0.5)
     exp = bar_experiment("hqp")
     exp.controller.engine = "auto"
-    fast = simulate(exp.controller, exp.x0, duration=1.0, dt=0.01, signals=exp.signals)
+    reasons: list[str] = []
+    fast = simulate(
+        exp.controller,
+        exp.x0,
+        duration=1.0,
+        dt=0.01,
+        signals=exp.signals,
+        on_row=lambda rec, k: reasons.append(exp.controller.fused_reason),
+    )
     general = simulate(
         general_loop(exp.controller), exp.x0, duration=1.0, dt=0.01, signals=exp.signals
     )
     assert fast.failure is None
-    assert exp.controller.fused_reason == "step declined: declined by the test"
+    # the reason names the declined step (row 50) and is cleared once the core steps again
+    assert [k for k, r in enumerate(reasons) if r] == [50]
+    assert reasons[50] == "step declined: declined by the test"
+    assert exp.controller.fused_reason == ""
     assert_same_history(fast, general)
 
 

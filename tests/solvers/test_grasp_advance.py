@@ -88,9 +88,21 @@ def test_a_declined_step_takes_the_python_path_as_in_the_general_loop(
     goes on, the record is the same."""
     decline_at(monkeypatch, CompiledGraspStep, 0.3)
     exp = _load(SPHERE, "simulation.duration=0.6")
-    fast = _run(exp, exp.controller)
+    reasons: list[str] = []
+    fast = simulate(
+        exp.controller,
+        exp.x0,
+        duration=exp.duration,
+        dt=exp.dt,
+        signals=exp.signals,
+        on_row=lambda rec, k: reasons.append(exp.controller.fused_reason),
+    )
     assert fast.failure is None
-    assert exp.controller.fused_reason == "step declined: declined by the test"
+    # the reason names the declined step and is cleared once the core steps again
+    declined = [k for k, r in enumerate(reasons) if r]
+    assert [fast.time[k] for k in declined] == pytest.approx([0.3])
+    assert reasons[declined[0]] == "step declined: declined by the test"
+    assert exp.controller.fused_reason == ""
     exp.controller.reset()
     general = _run(exp, general_loop(exp.controller))
     assert_same_history(fast, general)

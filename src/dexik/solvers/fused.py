@@ -526,6 +526,10 @@ class FusedStep:
         counts = out[at + 5 : at + _PER_LEVEL * len(self.level_names) : _PER_LEVEL].tolist()
         return [name for name, count in zip(self.level_names, counts, strict=True) if count]
 
+    def status(self, out: FloatArray) -> str:
+        """The status of the step in buffer ``out`` (:data:`STATUS_NAMES`)."""
+        return _STATUS[int(out[self._header + 1])]
+
     def header(self, out: FloatArray) -> list[float]:
         """The header of the step in buffer ``out`` (ok, status code, QP count, shortcuts, QP
         iterations, levels solved, build and solve seconds)."""
