@@ -5,6 +5,10 @@ centred at (0, 1) with point contacts (the contact point rolls: xi is a variable
 of the extended finger). The object is lifted by 0.2 along a quintic line while a posture task
 uses the redundancy; each step is one `dexik.solve_ik` call, integrated by hand.
 
+dexik logs one warning when the experiment is made, and it is true: two frictionless point
+contacts cannot hold a disc with the joints locked (the grasp is indeterminate; "hard" contacts
+would hold it, but their contact points could not roll, which examples/user_task.py uses).
+
     python examples/quickstart.py            # DEXIK_EXAMPLE_STEPS=20 shortens it
 """
 
