@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import argparse
+import subprocess
+import sys
 
 import pytest
 
@@ -55,3 +57,18 @@ def test_package_uri_without_example_robot_data_says_how_to_install_it(
     message = str(info.value)
     assert "'allegro_hand_description' not found" in message
     assert "pip install example-robot-data" in message
+
+
+def test_a_closed_pipe_stops_the_output_quietly() -> None:
+    """``dexik schema | head -1``: the reader leaves after its first bytes; dexik stops without
+    a message (exit 141, 128 + SIGPIPE, as a shell reports it; 0 if the pipe buffered it all)."""
+    command = "import sys; from dexik.cli import main; sys.exit(main())"
+    proc = subprocess.Popen(
+        [sys.executable, "-c", command, "schema"], stdout=subprocess.PIPE, stderr=subprocess.PIPE
+    )
+    assert proc.stdout is not None and proc.stderr is not None
+    assert proc.stdout.read(100).startswith(b"{")  # the schema is ~100 kB: more than a pipe holds
+    proc.stdout.close()
+    err = proc.stderr.read()
+    assert proc.wait(timeout=60) in (0, 141)
+    assert err == b""
