@@ -42,6 +42,7 @@ from dexik.trajectory import Arc, InterpolatedOrientation, Line, Pause, Segment,
 T = TypeVar("T")
 #: a library error's ``at`` parts renamed to the file's keys: ``{(position, part): parts}``
 Alias = Mapping[tuple[int, str | int], tuple[str | int, ...]]
+FREE = (-math.inf, math.inf)
 
 
 def _error_at(node: Node, at: tuple[str | int, ...], message: str, alias: Alias) -> ConfigError:
@@ -61,30 +62,28 @@ def _located(
     node: Node, build: Callable[[], T], *, key: str | None = None, alias: Alias | None = None
 ) -> T:
     """Run ``build``; a model or solver error becomes a ConfigError at ``node``: at the key path
-    its ``at`` names (:func:`_error_at`), else at ``key``."""
+    its ``at`` (an unlocated ConfigError: its ``key``) names (:func:`_error_at`), else at ``key``."""
     try:
         return build()
-    except ConfigError as exc:
-        if exc.path is not None:  # located already
-            raise
-        raise node.error(exc.reason, key=exc.key or key) from exc
     except DexikError as exc:
-        raise _error_at(node, exc.at or ((key,) if key else ()), str(exc), alias or {}) from exc
+        if isinstance(exc, ConfigError) and exc.path is not None:  # located already
+            raise
+        reason, at = getattr(exc, "reason", str(exc)), getattr(exc, "key", None) or key
+        raise _error_at(node, exc.at or ((at,) if at else ()), reason, alias or {}) from exc
 
 
 def _quoted_value_error(node: Node, message: str) -> ConfigError:
     """A ConfigError at the name (a string value or list item of ``node``) that ``message`` quotes
     first, e.g. ``variable: qA33`` for "unknown variable 'qA33'; ..." (else at ``node``)."""
-    best: tuple[int, Node] | None = None
-    for key, child in node.items():
-        if key in ("type", "name"):
-            continue
-        for item in list(child) if child.is_sequence else [child]:
-            if item.is_scalar and isinstance(item.scalar, str):
-                at = message.find(repr(item.scalar))
-                if at >= 0 and (best is None or at < best[0]):
-                    best = (at, item)
-    return (best[1] if best is not None else node).error(message)
+    quoted = [
+        item
+        for key, child in node.items()
+        if key not in ("type", "name")
+        for item in (list(child) if child.is_sequence else [child])
+        if item.is_scalar and isinstance(item.scalar, str) and repr(item.scalar) in message
+    ]
+    first = min(quoted, key=lambda item: message.find(repr(item.scalar)), default=node)
+    return first.error(message)
 
 
 def _rotation(spec: Any) -> np.ndarray:
@@ -93,10 +92,6 @@ def _rotation(spec: Any) -> np.ndarray:
     if "rpy" in spec:
         return rpy_transform((0.0, 0.0, 0.0), spec["rpy"])[:3, :3]
     return axis_angle_matrix(np.asarray(spec["axis"], dtype=float), float(spec["angle"]))
-
-
-def _transform(origin: dict[str, Any]) -> np.ndarray:
-    return rpy_transform(origin["xyz"], origin["rpy"])
 
 
 # -- hand -----------------------------------------------------------------------------------------
@@ -110,43 +105,30 @@ def build_urdf_hand(data: dict[str, Any], node: Node) -> Hand:
     from dexik.kinematics.urdf import load_urdf
 
     source = Path(node.file)
-    base_dir = source.parent if source.is_file() else None
-    pinned = data.get("mimic_pinned") == "allow"
-    names = ("fingertips", "root", "mimic", "name")
-    return _located(
-        node,
-        lambda: load_urdf(
-            data["urdf"],
-            **{k: data[k] for k in names},
-            package_path=data["package_path"] or (),
-            base_dir=base_dir,
-            allow_pinned=pinned,
-        ),
-        key="urdf",
+    options = {k: data[k] for k in ("fingertips", "root", "mimic", "name")}
+    options.update(
+        package_path=data["package_path"] or (), allow_pinned=data["mimic_pinned"] == "allow"
     )
+    base_dir = source.parent if source.is_file() else None
+    return _located(node, lambda: load_urdf(data["urdf"], **options, base_dir=base_dir), key="urdf")
 
 
 def _chain(chain: dict[str, Any]) -> tuple[list[Joint], list[Frame]]:
     if chain["type"] == "planar":
-        free = (-math.inf, math.inf)
+        options = {k: chain[k] for k in ("base", "base_angle", "parent", "tip")}
+        limits = [chain["limits"].get(name, FREE) for name in chain["joints"]]
         return planar_chain(
-            chain["joints"],
-            chain["lengths"],
-            base=chain["base"],
-            base_angle=chain["base_angle"],
-            parent=chain["parent"],
-            tip=chain["tip"],
-            kinds=chain["types"],
-            limits=[tuple(chain["limits"].get(name, free)) for name in chain["joints"]],
+            chain["joints"], chain["lengths"], kinds=chain["types"], limits=limits, **options
         )
     joints: list[Joint] = []
-    parent = chain["parent"]
     for j in chain["joints"]:
-        lo, hi = j["limits"] if j["limits"] is not None else (-math.inf, math.inf)
-        axis = np.asarray(j["axis"])
-        joints.append(Joint(j["name"], j["type"], parent, _transform(j["origin"]), axis, lo, hi))
-        parent = j["name"]
-    return joints, [Frame(chain["tip"]["name"], parent, _transform(chain["tip"]["offset"]))]
+        parent = joints[-1].name if joints else chain["parent"]
+        origin = rpy_transform(**j["origin"])
+        joints.append(
+            Joint(j["name"], j["type"], parent, origin, j["axis"], *(j["limits"] or FREE))
+        )
+    tip = chain["tip"]
+    return joints, [Frame(tip["name"], joints[-1].name, rpy_transform(**tip["offset"]))]
 
 
 def build_hand(data: dict[str, Any], node: Node) -> Hand:
@@ -156,29 +138,29 @@ def build_hand(data: dict[str, Any], node: Node) -> Hand:
     frames: list[Frame] = []
     for chain, chain_node in zip(data["chains"], node["chains"], strict=True):
         js, fs = _located(chain_node, partial(_chain, chain))
-        joints += js
-        frames += fs
+        joints, frames = joints + js, frames + fs
     return _located(node, lambda: Hand(joints, frames, name=data["name"]))
 
 
 # -- object and contacts --------------------------------------------------------------------------
+#: the library's surface of each ``type:`` (the other keys are its keyword arguments)
+_SURFACES: dict[str, Callable[..., Surface]] = {
+    "line": surf.PlanarLine,
+    "circle": surf.PlanarCircle,
+    "plane": surf.Plane,
+    "sphere": surf.Sphere,
+    "cylinder": surf.Cylinder,
+}
+
+
 def build_surface(name: str, s: dict[str, Any]) -> Surface:
-    kind = s["type"]
-    if kind == "bar_face":
-        return surf.bar_face(s["half_thickness"], s["side"], half_length=s["half_length"])
-    if kind in ("line", "circle"):
-        bounds = tuple(s["bounds"])
-        if kind == "circle":
-            return surf.PlanarCircle(s["radius"], s["center"], bounds=bounds, name=name)
-        return surf.PlanarLine(
-            s["point"], s["direction"], normal=s["normal"], bounds=bounds, name=name
-        )
-    patch = (s["bounds"]["lower"], s["bounds"]["upper"])
-    if kind == "plane":
-        return surf.Plane(s["origin"], s["u_axis"], s["v_axis"], bounds=patch, name=name)
-    if kind == "sphere":
-        return surf.Sphere(s["radius"], s["center"], bounds=patch, name=name)
-    return surf.Cylinder(s["radius"], s["center"], s["axis"], bounds=patch, name=name)
+    """The surface ``name`` of ``system.object.surfaces`` (a bar face names itself)."""
+    options = {k: v for k, v in s.items() if k != "type"}
+    if isinstance(s.get("bounds"), dict):  # a patch of (u, v)
+        options["bounds"] = (s["bounds"]["lower"], s["bounds"]["upper"])
+    if s["type"] == "bar_face":
+        return surf.bar_face(**options)
+    return _SURFACES[s["type"]](**options, name=name)
 
 
 #: where the arguments of :func:`~dexik.kinematics.closure.initial_grasp` are in ``system:``
@@ -225,33 +207,29 @@ def build_grasp(data: dict[str, Any], node: Node) -> tuple[GraspModel, np.ndarra
 
 # -- trajectory -----------------------------------------------------------------------------------
 def _segment(
-    seg: dict[str, Any], position: np.ndarray, orientation: Any, planar: bool
-) -> tuple[Segment, np.ndarray, Any]:
+    seg: dict[str, Any], position: Any, orientation: Any, planar: bool
+) -> tuple[Segment, Any, Any]:
     """One segment starting at ``position``/``orientation``; returns it and where it ends."""
-    kind = seg["type"]
-    if kind == "pause":
+    if seg["type"] == "pause":
         return Pause(seg["duration"]), position, orientation
     o = None
     if seg["orientation"] is not None:
-        o = InterpolatedOrientation(
-            orientation, float(seg["orientation"]) if planar else _rotation(seg["orientation"])
+        end = float(seg["orientation"]) if planar else _rotation(seg["orientation"])
+        o, orientation = InterpolatedOrientation(orientation, end), end
+    common = {"duration": seg["duration"], "law": seg["law"], "orientation": o}
+    if seg["type"] == "arc":
+        arc = Arc(
+            seg["center"], seg["radius"], seg["from"], seg["to"], normal=seg["normal"], **common
         )
-    end_orientation = orientation if o is None else o.end
-    if kind == "line":
-        end = np.asarray(seg["to"], dtype=float)
-        if end.size != position.size:
-            raise ConfigError(
-                f"'to' has {end.size} coordinates, the trajectory {position.size}", key="to"
-            )
-        line = Line(tuple(position), tuple(end), seg["duration"], law=seg["law"], orientation=o)
-        return line, end, end_orientation
-    circle = (tuple(seg["center"]), seg["radius"], seg["from"], seg["to"], seg["duration"])
-    arc = Arc(*circle, law=seg["law"], orientation=o, normal=seg["normal"])
-    return arc, np.asarray(arc.point(seg["to"]), dtype=float), end_orientation
+        return arc, arc.point(seg["to"]), orientation
+    if len(seg["to"]) != len(position):
+        message = f"'to' has {len(seg['to'])} coordinates, the trajectory {len(position)}"
+        raise ConfigError(message, key="to")
+    return Line(position, seg["to"], **common), seg["to"], orientation
 
 
 def build_trajectory(data: dict[str, Any], node: Node, object_pose: dict[str, Any]) -> Trajectory:
-    start = data["start"] if data["start"] is not None else object_pose
+    start = data["start"] or object_pose
     position = np.asarray(start["position"], dtype=float)
     planar = position.size == 2
     orientation: Any = float(start["orientation"]) if planar else _rotation(start["orientation"])
@@ -288,22 +266,20 @@ def build_experiment(
     trajectory = build_trajectory(
         data["trajectory"], node["trajectory"], data["system"]["object"]["pose"]
     )
+    ctx = BuildContext(trajectory=trajectory)
     levels: list[list[Task]] = []
     seen: dict[str, Node] = {}
     for lv, lv_node in zip(data["levels"], node["levels"], strict=True):
         levels.append([])
         for t, t_node in zip(lv["tasks"], lv_node["tasks"], strict=True):
-            task = _located(t_node, partial(build_task, t, BuildContext(trajectory=trajectory)))
+            task = _located(t_node, partial(build_task, t, ctx))
             if task.name in seen:
-                raise t_node.error(
-                    f"task name {task.name!r} is used twice (also at {seen[task.name].location()}); "
-                    "give each task a unique 'name'"
-                )
+                where = seen[task.name].location()
+                message = f"task name {task.name!r} is used twice (also at {where})"
+                raise t_node.error(f"{message}; give each task a unique 'name'")
             seen[task.name] = t_node
             try:
                 task.bind(model)
-            except ConfigError:
-                raise
             except DexikError as exc:
                 raise _quoted_value_error(t_node, str(exc)) from exc
             levels[-1].append(task)
@@ -314,8 +290,8 @@ def build_experiment(
         lambda: make_resolver(**options, variables=model.variable_names),
         key="backend",
     )
-    names = [lv["name"] for lv in data["levels"]]
     limits = {k: r[k] for k in ("engine", "model_limits", "model_limits_gamma")}
+    settings = {"signals": data["signals"], "name": data["name"], **data["simulation"], **limits}
     experiment = _located(
         node,
         lambda: make_experiment(
@@ -323,13 +299,10 @@ def build_experiment(
             x0,
             levels,
             solver,
-            level_names=names,
+            level_names=[lv["name"] for lv in data["levels"]],
             trajectory=trajectory,
-            signals=data["signals"],
-            name=data["name"],
             source=source,
-            **data["simulation"],
-            **limits,
+            **settings,
         ),
         key="levels",
         alias=_EXPERIMENT_KEYS,
