@@ -58,32 +58,38 @@ def _error_at(node: Node, at: tuple[str | int, ...], message: str, alias: Alias)
     return node.error(message)
 
 
-def _located(
-    node: Node, build: Callable[[], T], *, key: str | None = None, alias: Alias | None = None
-) -> T:
-    """Run ``build``; a model or solver error becomes a ConfigError at ``node``: at the key path
-    its ``at`` (an unlocated ConfigError: its ``key``) names (:func:`_error_at`), else at ``key``."""
-    try:
-        return build()
-    except DexikError as exc:
-        if isinstance(exc, ConfigError) and exc.path is not None:  # located already
-            raise
-        reason, at = getattr(exc, "reason", str(exc)), getattr(exc, "key", None) or key
-        raise _error_at(node, exc.at or ((at,) if at else ()), reason, alias or {}) from exc
-
-
-def _quoted_value_error(node: Node, message: str) -> ConfigError:
-    """A ConfigError at the name (a string value or list item of ``node``) that ``message`` quotes
-    first, e.g. ``variable: qA33`` for "unknown variable 'qA33'; ..." (else at ``node``)."""
-    quoted = [
+def _quoted(node: Node, message: str) -> Node:
+    """The name (a string value or list item of ``node``) that ``message`` quotes first, e.g.
+    ``variable: qA33`` for "unknown variable 'qA33'; ..." (else ``node``)."""
+    names = [
         item
         for key, child in node.items()
         if key not in ("type", "name")
         for item in (list(child) if child.is_sequence else [child])
         if item.is_scalar and isinstance(item.scalar, str) and repr(item.scalar) in message
     ]
-    first = min(quoted, key=lambda item: message.find(repr(item.scalar)), default=node)
-    return first.error(message)
+    return min(names, key=lambda item: message.find(repr(item.scalar)), default=node)
+
+
+def _located(
+    node: Node,
+    build: Callable[[], T],
+    *,
+    key: str | None = None,
+    alias: Alias | None = None,
+    quoted: bool = False,
+) -> T:
+    """Run ``build``; a model or solver error becomes a ConfigError at ``node``: at the key path
+    its ``at`` (an unlocated ConfigError: its ``key``) names (:func:`_error_at`), else at the name
+    its message quotes first if ``quoted`` (:func:`_quoted`), else at ``key``."""
+    try:
+        return build()
+    except DexikError as exc:
+        if isinstance(exc, ConfigError) and exc.path is not None:  # located already
+            raise
+        reason, at = getattr(exc, "reason", str(exc)), getattr(exc, "key", None) or key
+        where = _quoted(node, reason) if quoted and not exc.at and not at else node
+        raise _error_at(where, exc.at or ((at,) if at else ()), reason, alias or {}) from exc
 
 
 def _rotation(spec: Any) -> np.ndarray:
@@ -278,35 +284,17 @@ def build_experiment(
                 message = f"task name {task.name!r} is used twice (also at {where})"
                 raise t_node.error(f"{message}; give each task a unique 'name'")
             seen[task.name] = t_node
-            try:
-                task.bind(model)
-            except DexikError as exc:
-                raise _quoted_value_error(t_node, str(exc)) from exc
+            _located(t_node, partial(task.bind, model), quoted=True)
             levels[-1].append(task)
     r = data["resolution"]
     options = {k: v for k, v in r.items() if not k.startswith("model_limits")}
-    solver = _located(
-        node["resolution"],
-        lambda: make_resolver(**options, variables=model.variable_names),
-        key="backend",
-    )
-    limits = {k: r[k] for k in ("engine", "model_limits", "model_limits_gamma")}
-    settings = {"signals": data["signals"], "name": data["name"], **data["simulation"], **limits}
-    experiment = _located(
-        node,
-        lambda: make_experiment(
-            model,
-            x0,
-            levels,
-            solver,
-            level_names=[lv["name"] for lv in data["levels"]],
-            trajectory=trajectory,
-            source=source,
-            **settings,
-        ),
-        key="levels",
-        alias=_EXPERIMENT_KEYS,
-    )
+    make = partial(make_resolver, **options, variables=model.variable_names)
+    solver = _located(node["resolution"], make, key="backend")
+    settings = {k: r[k] for k in ("engine", "model_limits", "model_limits_gamma")}
+    settings.update(data["simulation"], signals=data["signals"], name=data["name"], source=source)
+    settings["level_names"] = [lv["name"] for lv in data["levels"]]
+    build = partial(make_experiment, model, x0, levels, solver, trajectory=trajectory, **settings)
+    experiment = _located(node, build, key="levels", alias=_EXPERIMENT_KEYS)
     outputs = data["outputs"]
     figures = outputs["figures"] if figures is None else figures
     return replace(
