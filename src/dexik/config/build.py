@@ -32,7 +32,6 @@ from dexik.kinematics.chain import Frame, Hand, Joint, planar_chain, rpy_transfo
 from dexik.kinematics.closure import initial_grasp
 from dexik.kinematics.contact import Contact
 from dexik.kinematics.grasp import GraspModel
-from dexik.kinematics.surface import Surface
 from dexik.solvers.factory import make_resolver
 from dexik.spatial import axis_angle_matrix, rot_z
 from dexik.tasks.registry import BuildContext, build_task
@@ -112,20 +111,18 @@ def build_urdf_hand(data: dict[str, Any], node: Node) -> Hand:
 
     source = Path(node.file)
     options = {k: data[k] for k in ("fingertips", "root", "mimic", "name")}
-    options.update(
-        package_path=data["package_path"] or (), allow_pinned=data["mimic_pinned"] == "allow"
-    )
-    base_dir = source.parent if source.is_file() else None
-    return _located(node, lambda: load_urdf(data["urdf"], **options, base_dir=base_dir), key="urdf")
+    options["package_path"] = data["package_path"] or ()
+    options["allow_pinned"] = data["mimic_pinned"] == "allow"
+    options["base_dir"] = source.parent if source.is_file() else None
+    return _located(node, partial(load_urdf, data["urdf"], **options), key="urdf")
 
 
 def _chain(chain: dict[str, Any]) -> tuple[list[Joint], list[Frame]]:
     if chain["type"] == "planar":
         options = {k: chain[k] for k in ("base", "base_angle", "parent", "tip")}
+        options["kinds"] = chain["types"]
         limits = [chain["limits"].get(name, FREE) for name in chain["joints"]]
-        return planar_chain(
-            chain["joints"], chain["lengths"], kinds=chain["types"], limits=limits, **options
-        )
+        return planar_chain(chain["joints"], chain["lengths"], limits=limits, **options)
     joints: list[Joint] = []
     for j in chain["joints"]:
         parent = joints[-1].name if joints else chain["parent"]
@@ -150,7 +147,7 @@ def build_hand(data: dict[str, Any], node: Node) -> Hand:
 
 # -- object and contacts --------------------------------------------------------------------------
 #: the library's surface of each ``type:`` (the other keys are its keyword arguments)
-_SURFACES: dict[str, Callable[..., Surface]] = {
+_SURFACES: dict[str, Callable[..., surf.Surface]] = {
     "line": surf.PlanarLine,
     "circle": surf.PlanarCircle,
     "plane": surf.Plane,
@@ -159,7 +156,7 @@ _SURFACES: dict[str, Callable[..., Surface]] = {
 }
 
 
-def build_surface(name: str, s: dict[str, Any]) -> Surface:
+def build_surface(name: str, s: dict[str, Any]) -> surf.Surface:
     """The surface ``name`` of ``system.object.surfaces`` (a bar face names itself)."""
     options = {k: v for k, v in s.items() if k != "type"}
     if isinstance(s.get("bounds"), dict):  # a patch of (u, v)
@@ -185,10 +182,8 @@ def build_grasp(data: dict[str, Any], node: Node) -> tuple[GraspModel, np.ndarra
     contacts = []
     for c, c_node in zip(data["contacts"], node["contacts"], strict=True):
         if c["surface"] not in surfaces:
-            raise c_node.error(
-                f"unknown surface {c['surface']!r}; surfaces of the object: {list(surfaces)}",
-                key="surface",
-            )
+            known = f"surfaces of the object: {list(surfaces)}"
+            raise c_node.error(f"unknown surface {c['surface']!r}; {known}", key="surface")
         theta = None if c["theta"] == "auto" else c["theta"]
         surface = surfaces[c["surface"]]
         make = partial(Contact, c["name"], c["finger"], surface, c["type"], xi=c["xi"], theta=theta)
@@ -212,26 +207,23 @@ def build_grasp(data: dict[str, Any], node: Node) -> tuple[GraspModel, np.ndarra
 
 
 # -- trajectory -----------------------------------------------------------------------------------
-def _segment(
-    seg: dict[str, Any], position: Any, orientation: Any, planar: bool
-) -> tuple[Segment, Any, Any]:
-    """One segment starting at ``position``/``orientation``; returns it and where it ends."""
+def _segment(seg: dict[str, Any], start: tuple[Any, Any], planar: bool) -> tuple[Segment, Any]:
+    """One segment starting at the pose ``start`` (position, orientation), and where it ends."""
+    position, orientation = start
     if seg["type"] == "pause":
-        return Pause(seg["duration"]), position, orientation
+        return Pause(seg["duration"]), start
     o = None
     if seg["orientation"] is not None:
         end = float(seg["orientation"]) if planar else _rotation(seg["orientation"])
         o, orientation = InterpolatedOrientation(orientation, end), end
-    common = {"duration": seg["duration"], "law": seg["law"], "orientation": o}
+    options = {k: v for k, v in seg.items() if k not in ("type", "from", "to", "orientation")}
     if seg["type"] == "arc":
-        arc = Arc(
-            seg["center"], seg["radius"], seg["from"], seg["to"], normal=seg["normal"], **common
-        )
-        return arc, arc.point(seg["to"]), orientation
+        arc = Arc(angle_start=seg["from"], angle_end=seg["to"], orientation=o, **options)
+        return arc, (arc.point(seg["to"]), orientation)
     if len(seg["to"]) != len(position):
         message = f"'to' has {len(seg['to'])} coordinates, the trajectory {len(position)}"
         raise ConfigError(message, key="to")
-    return Line(position, seg["to"], **common), seg["to"], orientation
+    return Line(position, seg["to"], orientation=o, **options), (seg["to"], orientation)
 
 
 def build_trajectory(data: dict[str, Any], node: Node, object_pose: dict[str, Any]) -> Trajectory:
@@ -241,10 +233,9 @@ def build_trajectory(data: dict[str, Any], node: Node, object_pose: dict[str, An
     orientation: Any = float(start["orientation"]) if planar else _rotation(start["orientation"])
     start_pose: Any = np.array([*position, orientation]) if planar else (position, orientation)
     segments: list[Segment] = []
+    pose = (position, orientation)
     for seg, seg_node in zip(data["segments"], node["segments"], strict=True):
-        segment, position, orientation = _located(
-            seg_node, partial(_segment, seg, position, orientation, planar)
-        )
+        segment, pose = _located(seg_node, partial(_segment, seg, pose, planar))
         segments.append(segment)
     return _located(node, lambda: Trajectory(segments, start=start_pose), key="segments")
 
