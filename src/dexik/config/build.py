@@ -126,10 +126,8 @@ def _chain(chain: dict[str, Any]) -> tuple[list[Joint], list[Frame]]:
     joints: list[Joint] = []
     for j in chain["joints"]:
         parent = joints[-1].name if joints else chain["parent"]
-        origin = rpy_transform(**j["origin"])
-        joints.append(
-            Joint(j["name"], j["type"], parent, origin, j["axis"], *(j["limits"] or FREE))
-        )
+        origin, (lower, upper) = rpy_transform(**j["origin"]), j["limits"] or FREE
+        joints.append(Joint(j["name"], j["type"], parent, origin, j["axis"], lower, upper))
     tip = chain["tip"]
     return joints, [Frame(tip["name"], joints[-1].name, rpy_transform(**tip["offset"]))]
 
@@ -137,11 +135,9 @@ def _chain(chain: dict[str, Any]) -> tuple[list[Joint], list[Frame]]:
 def build_hand(data: dict[str, Any], node: Node) -> Hand:
     if data.get("urdf") is not None:
         return build_urdf_hand(data, node)
-    joints: list[Joint] = []
-    frames: list[Frame] = []
-    for chain, chain_node in zip(data["chains"], node["chains"], strict=True):
-        js, fs = _located(chain_node, partial(_chain, chain))
-        joints, frames = joints + js, frames + fs
+    pairs = zip(data["chains"], node["chains"], strict=True)
+    chains = [_located(chain_node, partial(_chain, chain)) for chain, chain_node in pairs]
+    joints, frames = [j for js, _ in chains for j in js], [f for _, fs in chains for f in fs]
     return _located(node, lambda: Hand(joints, frames, name=data["name"]))
 
 
@@ -188,18 +184,13 @@ def build_grasp(data: dict[str, Any], node: Node) -> tuple[GraspModel, np.ndarra
         surface = surfaces[c["surface"]]
         make = partial(Contact, c["name"], c["finger"], surface, c["type"], xi=c["xi"], theta=theta)
         contacts.append(_located(c_node, make))
-    mode = data["initial"]["closure"]
+    mode, pose = data["initial"]["closure"], obj["pose"]
+    options = {"closure": mode, "tol": data["closure_tolerance"], "name": hand.name}
+    options.update(
+        object_position=pose["position"], object_orientation=_rotation(pose["orientation"])
+    )
     try:
-        return initial_grasp(
-            hand,
-            contacts,
-            data["initial"]["q"],
-            object_position=obj["pose"]["position"],
-            object_orientation=_rotation(obj["pose"]["orientation"]),
-            closure=mode,
-            tol=data["closure_tolerance"],
-            name=hand.name,
-        )
+        return initial_grasp(hand, contacts, data["initial"]["q"], **options)
     except DexikError as exc:  # a contact that cannot be closed: say which closure mode tried
         solved = len(exc.at) == 2 and exc.at[0] == "contacts" and mode != "check"
         message = f"{exc} (system.initial.closure: {mode})" if solved else str(exc)
@@ -286,8 +277,6 @@ def build_experiment(
     settings["level_names"] = [lv["name"] for lv in data["levels"]]
     build = partial(make_experiment, model, x0, levels, solver, trajectory=trajectory, **settings)
     experiment = _located(node, build, key="levels", alias=_EXPERIMENT_KEYS)
-    outputs = data["outputs"]
-    figures = outputs["figures"] if figures is None else figures
-    return replace(
-        experiment, resolved=data, figures=figures, gif=outputs["gif"], timing=outputs["timing"]
-    )
+    outputs = {k: data["outputs"][k] for k in ("figures", "gif", "timing")}
+    outputs["figures"] = outputs["figures"] if figures is None else figures
+    return replace(experiment, resolved=data, **outputs)

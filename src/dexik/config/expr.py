@@ -25,6 +25,7 @@ _OPERATORS: dict[type, Callable[..., Any]] = {
     ast.UAdd: operator.pos,
     ast.USub: operator.neg,
 }
+ALLOWED = "only numbers, pi, tau, e, inf, + - * / ** and parentheses are allowed"
 MAX_LENGTH = 200
 _RE_DECIMAL_COMMA = re.compile(r"\s*[-+]?[0-9]+,[0-9]+\s*")
 _RE_WITH_UNIT = re.compile(
@@ -58,17 +59,14 @@ def _value(node: ast.AST) -> float:
         if node.id not in NAMES:
             raise ExpressionError(f"unknown name {node.id!r}; allowed names: {sorted(NAMES)}")
         return NAMES[node.id]
-    if isinstance(node, ast.UnaryOp) and type(node.op) in _OPERATORS:
-        return float(_OPERATORS[type(node.op)](_value(node.operand)))
-    if not (isinstance(node, ast.BinOp) and type(node.op) in _OPERATORS):
-        raise ExpressionError(
-            "only numbers, pi, tau, e, inf, + - * / ** and parentheses are allowed"
-        )
-    left, right = _value(node.left), _value(node.right)
-    if isinstance(node.op, ast.Pow) and abs(right) > 64:
+    if not (isinstance(node, (ast.UnaryOp, ast.BinOp)) and type(node.op) in _OPERATORS):
+        raise ExpressionError(ALLOWED)
+    # the operands: one (-x) or two (x - y), in order
+    args = [_value(child) for child in ast.iter_child_nodes(node) if isinstance(child, ast.expr)]
+    if isinstance(node.op, ast.Pow) and abs(args[1]) > 64:
         raise ExpressionError("exponent too large (at most 64)")
     try:
-        result = _OPERATORS[type(node.op)](left, right)
+        result = _OPERATORS[type(node.op)](*args)
     except ZeroDivisionError:
         raise ExpressionError("division by zero") from None
     except OverflowError:
