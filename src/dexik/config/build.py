@@ -186,10 +186,10 @@ def build_grasp(data: dict[str, Any], node: Node) -> tuple[GraspModel, np.ndarra
         contacts.append(_located(c_node, make))
     mode, pose = data["initial"]["closure"], obj["pose"]
     options = {"closure": mode, "tol": data["closure_tolerance"], "name": hand.name}
-    options.update(
-        object_position=pose["position"], object_orientation=_rotation(pose["orientation"])
-    )
-    try:
+    try:  # _rotation too: a zero axis is a ModelError, located with the grasp's
+        options.update(
+            object_position=pose["position"], object_orientation=_rotation(pose["orientation"])
+        )
         return initial_grasp(hand, contacts, data["initial"]["q"], **options)
     except DexikError as exc:  # a contact that cannot be closed: say which closure mode tried
         solved = len(exc.at) == 2 and exc.at[0] == "contacts" and mode != "check"
