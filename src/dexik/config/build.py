@@ -186,7 +186,7 @@ def build_grasp(data: dict[str, Any], node: Node) -> tuple[GraspModel, np.ndarra
         contacts.append(_located(c_node, make))
     mode, pose = data["initial"]["closure"], obj["pose"]
     options = {"closure": mode, "tol": data["closure_tolerance"], "name": hand.name}
-    try:  # _rotation too: a zero axis is a ModelError, located with the grasp's
+    try:  # _rotation too: its zero-axis ModelError is located like the grasp's errors
         options.update(
             object_position=pose["position"], object_orientation=_rotation(pose["orientation"])
         )
