@@ -42,11 +42,9 @@ def number_hint(text: str) -> str | None:
     if _RE_DECIMAL_COMMA.fullmatch(text):
         return f"write a decimal point, not a comma: {text.strip().replace(',', '.')}"
     match = _RE_WITH_UNIT.fullmatch(text)
-    if match is not None and match.group("unit") not in NAMES:
-        return (
-            f"write the number {match.group('number')} without the unit "
-            f"{match.group('unit')!r}: lengths are in m, angles in rad, times in s"
-        )
+    if match is not None and match["unit"] not in NAMES:
+        units = "lengths are in m, angles in rad, times in s"
+        return f"write the number {match['number']} without the unit {match['unit']!r}: {units}"
     return None
 
 
