@@ -346,3 +346,35 @@ def test_a_solver_option_error_is_located_at_its_key(
     assert (info.value.path, info.value.line, info.value.column) == (str(bad), line, 3)
     assert info.value.key == f"resolution.{key}" and fragment in str(info.value)
     assert isinstance(info.value.__cause__, SolverOptionError)
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "key"),
+    [
+        (
+            "orientation: {axis: [0.0, 0.0, 1.0], angle: 0.0}}",
+            "orientation: {axis: [0.0, 0.0, 0.0], angle: 0.0}}",
+            "system.object.pose.orientation",
+        ),
+        (
+            "  segments:\n",
+            "  start: {position: [0.0, 0.0, 0.0575], orientation: {axis: [0, 0, 0], angle: 0.3}}\n"
+            "  segments:\n",
+            "trajectory.start",
+        ),
+    ],
+)
+def test_a_zero_rotation_axis_is_located_at_its_pose(
+    old: str, new: str, key: str, tmp_path: Path
+) -> None:
+    """The schema accepts any 3-vector as an axis; the library refuses a zero one, and the error
+    points at the pose that holds it (the object's initial pose, the trajectory's start)."""
+    text = inline_includes(ROOT / "configs" / "sphere_hqp.yaml")
+    assert text.count(old) == 1
+    bad = tmp_path / "zero_axis.yaml"
+    bad.write_text(text.replace(old, new))
+    with pytest.raises(ConfigError, match="the axis is the zero vector") as info:
+        load_experiment(bad, figures=False)
+    first = new.splitlines()[0]
+    line = next(i for i, t in enumerate(bad.read_text().splitlines(), 1) if first in t)
+    assert (info.value.path, info.value.line, info.value.key) == (str(bad), line, key)

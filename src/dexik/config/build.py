@@ -185,11 +185,11 @@ def build_grasp(data: dict[str, Any], node: Node) -> tuple[GraspModel, np.ndarra
         make = partial(Contact, c["name"], c["finger"], surface, c["type"], xi=c["xi"], theta=theta)
         contacts.append(_located(c_node, make))
     mode, pose = data["initial"]["closure"], obj["pose"]
+    turn = partial(_rotation, pose["orientation"])  # a zero axis: located at the orientation
+    rotation = _located(node["object"]["pose"], turn, key="orientation")
     options = {"closure": mode, "tol": data["closure_tolerance"], "name": hand.name}
-    try:  # _rotation too: its zero-axis ModelError is located like the grasp's errors
-        options.update(
-            object_position=pose["position"], object_orientation=_rotation(pose["orientation"])
-        )
+    options.update(object_position=pose["position"], object_orientation=rotation)
+    try:
         return initial_grasp(hand, contacts, data["initial"]["q"], **options)
     except DexikError as exc:  # a contact that cannot be closed: say which closure mode tried
         solved = len(exc.at) == 2 and exc.at[0] == "contacts" and mode != "check"
@@ -221,7 +221,8 @@ def build_trajectory(data: dict[str, Any], node: Node, object_pose: dict[str, An
     start = data["start"] or object_pose
     position = np.asarray(start["position"], dtype=float)
     planar = position.size == 2
-    orientation: Any = float(start["orientation"]) if planar else _rotation(start["orientation"])
+    read = float if planar else _rotation  # an angle, or a rotation (a zero axis: located)
+    orientation: Any = _located(node, partial(read, start["orientation"]), key="start")
     start_pose: Any = np.array([*position, orientation]) if planar else (position, orientation)
     segments: list[Segment] = []
     pose = (position, orientation)
