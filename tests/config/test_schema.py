@@ -396,9 +396,10 @@ def test_check_rules_name_the_child_to_blame() -> None:
     with pytest.raises(ValidationError, match=r"^c\.yaml:2:1: b: b is too small$"):
         load_config("a: 1\nb: -2\n", Pair, filename="c.yaml")
 
-    def ordered(v: list[float]) -> None:
+    def ordered(v: list[float]) -> list[float]:
         if v != sorted(v):
             raise Invalid("unsorted", at=1)
+        return v
 
     class Sorted(Section):
         v: Seq(Number(), check=ordered)

@@ -11,11 +11,12 @@ key path and a hint (a YAML 1.1 spelling, a did-you-mean, a unit)::
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import math
 import os
 import re
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import KW_ONLY, InitVar, dataclass, field
 from typing import Annotated, Any, Literal, Union
 
@@ -61,17 +62,11 @@ class Invalid(ValueError):  # noqa: N818 - reads naturally in checks: raise Inva
 
 _YAML11_TRUE, _YAML11_FALSE = {"yes", "on", "y"}, {"no", "off", "n"}
 _INF_NAN = {"inf", "+inf", "-inf", "infinity", "+infinity", "-infinity", "nan"}
-_YAML11_NUMBERS = [
-    (
-        r"(?=.*_)[-+]?[0-9][0-9_]*(\.[0-9_]*)?([eE][-+]?[0-9]+)?",
-        "YAML 1.2 has no '_' digit separators, YAML 1.1 had; write the digits only",
-    ),
-    (
-        r"[-+]?[0-9]+(:[0-5]?[0-9])+(\.[0-9]*)?",
-        "YAML 1.1 read this as a base-60 number; YAML 1.2 reads a string",
-    ),
-    (r"[-+]?0b[01_]+", "0b binary numbers are YAML 1.1; write a decimal or 0x hexadecimal number"),
-]
+_YAML11_NUMBERS = {
+    r"(?=.*_)[-+]?[0-9][0-9_]*(\.[0-9_]*)?([eE][-+]?[0-9]+)?": "YAML 1.2 has no '_' digit separators, YAML 1.1 had; write the digits only",
+    r"[-+]?[0-9]+(:[0-5]?[0-9])+(\.[0-9]*)?": "YAML 1.1 read this as a base-60 number; YAML 1.2 reads a string",
+    r"[-+]?0b[01_]+": "0b binary numbers are YAML 1.1; write a decimal or 0x hexadecimal number",
+}
 
 
 def _python_number(text: str) -> bool:
@@ -83,7 +78,8 @@ def _python_number(text: str) -> bool:
 
 
 def string_hint(node: Node, target: str) -> str | None:
-    """Why a string is not the ``"number"`` or ``"bool"`` it probably was meant to be."""
+    """Why a string is not the ``"number"`` or ``"bool"`` it probably was meant to be (a YAML 1.1
+    spelling, quotes, a unit)."""
     text = node.scalar if node.is_scalar else None
     if not isinstance(text, str):
         return None
@@ -100,10 +96,12 @@ def string_hint(node: Node, target: str) -> str | None:
         return "the value is quoted, so it is a string; remove the quotes"
     if target == "number" and low in _INF_NAN:
         return "write .inf, -.inf or .nan, the YAML 1.2 spellings"
-    for pattern, hint in _YAML11_NUMBERS:
+    for pattern, hint in _YAML11_NUMBERS.items():
         if re.fullmatch(pattern, text):
             return hint
-    return "YAML 1.2 does not read this spelling as a number" if _python_number(text) else None
+    if _python_number(text):
+        return "YAML 1.2 does not read this spelling as a number"
+    return number_hint(text) if target == "number" else None  # a unit, a decimal comma
 
 
 def quote_list(names: Iterable[Any], limit: int = 30) -> str:
@@ -177,13 +175,9 @@ class Leaf:
         except pydantic.ValidationError as exc:
             raise exc.errors()[0]["ctx"]["error"] from None
 
-    def wrong(self, value: Any, hint: Hint = None) -> Invalid:
+    def wrong(self, value: Any, hint: Hint = None, got: str | None = None) -> Invalid:
         expected = self.expected() + (" or null" if self.nullable else "")
-        return Invalid(f"expected {expected}, got {describe_raw(value)}", hint=hint)
-
-
-def _text_hint(text: str, node: Node) -> str | None:
-    return string_hint(node, "number") or number_hint(text)
+        return Invalid(f"expected {expected}, got {got or describe_raw(value)}", hint=hint)
 
 
 @dataclass(eq=False, kw_only=True)
@@ -201,10 +195,8 @@ class Number(Leaf):
     finite: bool = True
 
     def _bounds(self) -> str:
-        parts = [f">= {self.min:g}"] if self.min is not None else []
-        parts += [f"> {self.exclusive_min:g}"] if self.exclusive_min is not None else []
-        parts += [f"<= {self.max:g}"] if self.max is not None else []
-        return " and ".join(parts)
+        bounds = [(">=", self.min), (">", self.exclusive_min), ("<=", self.max)]
+        return " and ".join(f"{op} {x:g}" for op, x in bounds if x is not None)
 
     def expected(self) -> str:
         return f"a number {self._bounds()}".rstrip()
@@ -219,15 +211,12 @@ class Number(Leaf):
         return {"anyOf": [out, {"title": "arithmetic with pi, e.g. 'pi/2'", "type": "string"}]}
 
     def prepare(self, value: Any) -> Any:
-        x = value
-        if isinstance(value, str):
-            expected = f"{self.expected()} or an arithmetic expression such as 'pi/2 - 0.1'"
-            try:
-                x = evaluate(value)
-            except ExpressionError as exc:
-                hint = functools.partial(_text_hint, value)
-                message = f"expected {expected}, got {value!r}"
-                raise Invalid(message, hint=hint, detail=f": {exc}") from None
+        try:
+            x = evaluate(value) if isinstance(value, str) else value
+        except ExpressionError as exc:
+            message = f"expected {self.expected()} or an arithmetic expression such as 'pi/2 - 0.1', got {value!r}"
+            hint = functools.partial(string_hint, target="number")
+            raise Invalid(message, hint=hint, detail=f": {exc}") from None
         if not self.finite and isinstance(x, float) and math.isnan(x):
             raise Invalid(
                 f"expected {self.expected()} (infinities allowed), got {self._got(value, x)}",
@@ -240,15 +229,13 @@ class Number(Leaf):
         return f"{value!r} = {x:g}" if isinstance(value, str) else describe_raw(value)
 
     def refuse(self, value: Any, prepared: Any, error: str) -> Invalid:
-        got, text = self._got(value, prepared), isinstance(value, str)
+        got = self._got(value, prepared)
         if error == "finite_number":
             expected = f"a finite number {self._bounds()}".rstrip()
-            nan = "NaN and " if not text or math.isnan(prepared) else ""
+            nan = "NaN and " if not isinstance(value, str) or math.isnan(prepared) else ""
             return Invalid(f"expected {expected}, got {got} ({nan}infinities are not allowed here)")
-        if error in ("float_type", "float_parsing"):
-            why = {bool: "a boolean is not a number", int: "too large for a float"}
-            return self.wrong(value, hint=why.get(type(value)))
-        return Invalid(f"expected {self.expected()}, got {got}") if text else self.wrong(value)
+        why = {bool: "a boolean is not a number", int: "too large for a float"}
+        return self.wrong(value, why.get(type(value)) if error.startswith("float_") else None, got)
 
 
 @dataclass(eq=False, kw_only=True)
@@ -257,11 +244,8 @@ class Text(Leaf):
     booleans and null are not strings here."""
 
     noun = "strings"
-    choices: Iterable[str] | None = None
+    choices: Sequence[str] | None = None
     min_len: int = 0
-
-    def __post_init__(self) -> None:
-        self.choices = tuple(self.choices) if self.choices is not None else None
 
     def expected(self) -> str:
         if self.choices is not None:
@@ -270,17 +254,15 @@ class Text(Leaf):
 
     def native(self) -> Any:
         if self.choices is not None:
-            return Literal[self.choices]
+            return Literal[tuple(self.choices)]
         return Annotated[str, Field(min_length=self.min_len)] if self.min_len else str
 
     def refuse(self, value: Any, prepared: Any, error: str) -> Invalid:
-        if not isinstance(value, str):
-            scalar = not isinstance(value, (dict, list)) and value is not None
-            hint = f"quote it, as in '{describe_raw(value)}', to pass a string" if scalar else None
-            return self.wrong(value, hint=hint)
-        if self.choices is not None:
-            return self.wrong(value, hint=did_you_mean(value, list(self.choices)))
-        return self.wrong(value)
+        if isinstance(value, str):
+            return self.wrong(value, did_you_mean(value, list(self.choices or ())))
+        scalar = not isinstance(value, (dict, list)) and value is not None
+        hint = f"quote it, as in '{describe_raw(value)}', to pass a string" if scalar else None
+        return self.wrong(value, hint)
 
 
 class Flag(Leaf):
@@ -296,10 +278,8 @@ class Flag(Leaf):
 
     def refuse(self, value: Any, prepared: Any, error: str) -> Invalid:
         if isinstance(value, str):
-            return self.wrong(value, hint=lambda node: string_hint(node, "bool"))
-        return self.wrong(
-            value, hint="numbers are not booleans" if isinstance(value, int) else None
-        )
+            return self.wrong(value, lambda node: string_hint(node, "bool"))
+        return self.wrong(value, "numbers are not booleans" if isinstance(value, int) else None)
 
 
 class Raw(Leaf):
@@ -312,7 +292,7 @@ class Raw(Leaf):
 @dataclass(eq=False)
 class Seq(Leaf):
     """A list of ``of`` (a leaf or a model): ``length``, or ``min_len`` to ``max_len`` items;
-    ``check(items)`` may raise :class:`Invalid` for a rule over the whole list."""
+    ``check(items)`` returns them or raises :class:`Invalid` for a rule over the whole list."""
 
     kinds = frozenset({"sequence"})
     of: Any
@@ -320,7 +300,7 @@ class Seq(Leaf):
     _: KW_ONLY
     min_len: int = 0
     max_len: int | None = None
-    check: Callable[[list[Any]], None] | None = None
+    check: Callable[[list[Any]], list[Any]] | None = None
 
     def __post_init__(self, length: int | None) -> None:
         if length is not None:
@@ -336,11 +316,7 @@ class Seq(Leaf):
 
     def native(self) -> Any:
         items = Annotated[list[self.of], Len(self.min_len, self.max_len)]  # type: ignore[name-defined]
-        return items if self.check is None else Annotated[items, AfterValidator(self._check)]
-
-    def _check(self, items: list[Any]) -> list[Any]:
-        self.check(items)  # type: ignore[misc]
-        return items
+        return items if self.check is None else Annotated[items, AfterValidator(self.check)]
 
     def parts(self, path: str) -> list[tuple[str, Any]]:
         return [(f"{path}[]", self.of)]
@@ -381,28 +357,25 @@ def _kind(value: Any) -> str:
 
 class AnyOf(Leaf):
     """The first of ``alternatives`` (leaves, models) that accepts the value: a single value is
-    tried on the single-value leaves in turn, a mapping or a list goes to the alternative of its
-    kind. When only one alternative is of the value's kind, its own (more precise) error is
+    tried on the single-value leaves in turn, a mapping or a list goes to the (one) alternative of
+    its kind. When only one alternative is of the value's kind, its own (more precise) error is
     reported."""
 
     def __init__(self, *alternatives: Any, nullable: bool = False) -> None:
         super().__init__(nullable=nullable)
-        self.alternatives = alternatives
+        self.members = {str(i): a for i, a in enumerate(alternatives)}  # by the tag of each
         self.kinds = frozenset().union(*(a.kinds for a in alternatives))
 
     def expected(self) -> str:
-        return "one of: " + "; ".join(a.expected() for a in self.alternatives)
+        return "one of: " + "; ".join(a.expected() for a in self.members.values())
 
     def _pick(self, value: Any) -> str | None:
-        matching = [i for i, a in enumerate(self.alternatives) if _kind(value) in a.kinds]
-        for i in matching:
-            try:
-                if isinstance(self.alternatives[i], Leaf) and len(matching) > 1:
-                    self.alternatives[i](value)  # a single value: the first leaf that takes it
-            except Invalid:
-                continue
-            return str(i)
-        return str(matching[0]) if len(matching) == 1 else None
+        matching = [t for t, a in self.members.items() if _kind(value) in a.kinds]
+        for tag in matching if len(matching) > 1 else ():
+            with contextlib.suppress(Invalid):
+                self.members[tag](value)  # a single value: the first leaf that takes it
+                return tag
+        return matching[0] if len(matching) == 1 else None
 
     def _json(self, out: dict[str, Any]) -> dict[str, Any]:
         if "oneOf" in out:  # the alternatives may overlap (arithmetic text, 'auto')
@@ -410,25 +383,25 @@ class AnyOf(Leaf):
         return out
 
     def native(self) -> Any:
-        members = tuple(Annotated[a, Tag(str(i))] for i, a in enumerate(self.alternatives))
+        members = tuple(Annotated[a, Tag(t)] for t, a in self.members.items())
         return Annotated[Union[members], Discriminator(self._pick)]  # noqa: UP007 - runtime
 
     def parts(self, path: str) -> list[tuple[str, Any]]:
-        return [(path, a) for a in self.alternatives]
+        return [(path, a) for a in self.members.values()]
 
 
-class Tagged(Leaf):
+class Tagged(AnyOf):
     """The union of the model classes ``variants`` told apart by ``key`` (each variant's default
     value of it: ``type: Literal["line"] = "line"``); ``default``: the variant when the key is
     absent."""
 
-    kinds = frozenset({"mapping"})
     noun = "mappings"
 
     def __init__(self, key: str, *variants: Any, default: str | None = None) -> None:
-        super().__init__()
+        super().__init__(*variants)
         self.key, self.default = key, default
         self.variants = {v.model_fields[key].default: v for v in variants}
+        self.members = {f"{key}={tag}": v for tag, v in self.variants.items()}
         for tag, variant in self.variants.items():
             variant.union = (key, tag, self.variants)
 
@@ -442,7 +415,7 @@ class Tagged(Leaf):
             raise Invalid(f"missing required key {self.key!r} (one of {quote_list(self.variants)})")
         tag = value.get(self.key, self.default)
         if not isinstance(tag, str) or tag not in self.variants:
-            error = Text(choices=self.variants).refuse(tag, tag, "")
+            error = Text(choices=list(self.variants)).refuse(tag, tag, "")
             error.at = (self.key, None)  # at the value, not at the key
             raise error
         return value
@@ -452,12 +425,11 @@ class Tagged(Leaf):
             return f"{self.key}={getattr(value, self.key)}"
         return f"{self.key}={value.get(self.key, self.default)}"
 
-    def native(self) -> Any:
-        members = tuple(Annotated[v, Tag(f"{self.key}={t}")] for t, v in self.variants.items())
-        return Annotated[Union[members], Discriminator(self._pick)]  # noqa: UP007 - runtime
+    def _json(self, out: dict[str, Any]) -> dict[str, Any]:
+        return out  # the variants do not overlap: oneOf
 
     def parts(self, path: str) -> list[tuple[str, Any]]:
-        return [(f"{path}[{self.key}={t}]", v) for t, v in self.variants.items()]
+        return [(f"{path}[{tag}]", v) for tag, v in self.members.items()]
 
 
 # -- Errors: from pydantic's location to the YAML node ---------------------------------------------

@@ -130,9 +130,10 @@ def walk(
                     yield from walk(sub, f.annotation, depth - 1)
 
 
-def _limits_in_order(v: list[float]) -> None:
+def _limits_in_order(v: list[float]) -> list[float]:
     if v[0] > v[1]:
         raise Invalid(f"lower bound {v[0]:g} is above upper bound {v[1]:g}")
+    return v
 
 
 def choice(*names: str, nullable: bool = False) -> Text:
