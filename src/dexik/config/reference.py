@@ -16,6 +16,8 @@ from typing import Any
 from pydantic.json_schema import GenerateJsonSchema
 from pydantic_core import PydanticUndefined
 
+from dexik.config import spec
+
 JSON_SCHEMA_DIALECT = "https://json-schema.org/draft/2020-12/schema"
 
 
@@ -40,8 +42,6 @@ def _default(info: Any) -> str | None:
 
 def fields() -> list[Field]:
     """Every field of the configuration, in declaration order."""
-    from dexik.config import spec
-
     return [
         Field(path, spec.expected(ann), _default(info), info.description or "")
         for path, ann, info, _ in spec.walk("", spec.CONFIG)
@@ -62,8 +62,6 @@ class _FiniteDefaults(GenerateJsonSchema):
 
 def json_schema() -> dict[str, Any]:
     """The JSON Schema (draft 2020-12) of a configuration file, for editors."""
-    from dexik.config import spec
-
     document = spec.CONFIG.model_json_schema(schema_generator=_FiniteDefaults)
     return {"$schema": JSON_SCHEMA_DIALECT, **document, "title": "dexik configuration"}
 
@@ -84,8 +82,8 @@ def markdown() -> str:
     ]
     for f in fields():
         default = "" if f.default is None else f"`{f.default}`"
-        accepts = f.accepts.replace("|", "\\|")
-        lines.append(f"| `{f.path}` | {accepts} | {default} | {f.description.replace('|', '/')} |")
+        cells = [f"`{f.path}`", f.accepts, default, f.description]
+        lines.append("| " + " | ".join(c.replace("|", "\\|") for c in cells) + " |")
     return "\n".join(lines) + "\n"
 
 

@@ -8,7 +8,7 @@ and ``law`` choose the variant of a :class:`Tagged` union. Adding a key is one l
     engine: choice("auto", "python", "compiled") = F("auto", "the compiled core or Python")
 
 Task types come from :mod:`dexik.tasks.registry` (each task file declares its own fields as plain
-data); :data:`TASK`, :data:`LEVEL` and :data:`CONFIG` follow the registry.
+data); :data:`TASK` and :data:`CONFIG` follow the registry.
 """
 
 import math
@@ -86,17 +86,13 @@ class Section(BaseModel):
         two levels below (``integrator`` at the top level: an indentation slip)."""
         if cls.union is not None:
             name, tag, variants = cls.union
-            owners = [t for t, v in variants.items() if key in v.yaml_keys()]
-            if owners:
+            if owners := [t for t, v in variants.items() if key in v.yaml_keys()]:
                 tags = " or ".join(f"{name}: {t}" for t in owners)
                 return f"{key!r} belongs to {tags}, not to {name}: {tag}"
-        paths: list[str] = []
-        for path, *_ in walk("", cls, depth=3):  # the keys one or two mappings down
-            parent, _, name = path.rpartition(".")
-            if name == key and parent and parent not in paths:
-                paths.append(parent)
-        if paths:
-            return f"{key!r} is a key of {' or '.join(repr(p) for p in paths[:3])}: is it indented wrongly?"
+        below = [path.rpartition(".") for path, *_ in walk("", cls, depth=3)]
+        if paths := list(dict.fromkeys(parent for parent, _, k in below if parent and k == key)):
+            where = " or ".join(map(repr, paths[:3]))
+            return f"{key!r} is a key of {where}: is it indented wrongly?"
         return None
 
 
@@ -180,10 +176,8 @@ class PlanarChain(Section):
     @model_validator(mode="after")
     def _lengths_match(self) -> "PlanarChain":
         if len(self.joints) != len(self.lengths):
-            raise Invalid(
-                f"{len(self.joints)} joints but {len(self.lengths)} lengths; they must match",
-                at="lengths",
-            )
+            message = f"{len(self.joints)} joints but {len(self.lengths)} lengths; they must match"
+            raise Invalid(message, at="lengths")
         for name in (n for n in self.limits if n not in self.joints):
             joints = ", ".join(map(repr, self.joints))
             message = f"limits name {name!r}, not a joint of this chain ({joints})"
@@ -251,9 +245,7 @@ class BarFace(Section):
     type: Literal["bar_face"] = "bar_face"
     side: choice("top", "bottom") = F(..., "top (normal +y) or bottom (normal -y)")
     half_thickness: POSITIVE = F(..., "the face's offset from the bar's mid-line (m)")
-    half_length: Number(exclusive_min=0.0, finite=False) = F(
-        INF, "xi in [-half_length, half_length]"
-    )
+    half_length: Number(exclusive_min=0.0, finite=False) = F(INF, "|xi| <= half_length (m)")
 
 
 class LineSurface(Section):
@@ -346,8 +338,8 @@ ORIENTATION = AnyOf(NUM, ROTATION)
 
 
 class Pose(Section):
-    position: POINT = F(..., "the object frame's position: [x, y] or [x, y, z] (m)")
-    orientation: ORIENTATION = F(0.0, "the object frame's orientation: an angle or a rotation")
+    position: POINT = F(..., "the position: [x, y] or [x, y, z] (m)")
+    orientation: ORIENTATION = F(0.0, "the orientation: an angle (planar) or a rotation")
 
 
 SURFACE = Tagged(
@@ -427,13 +419,8 @@ class ArcSegment(Section):
 SEGMENT = Tagged("type", Pause, LineSegment, ArcSegment)
 
 
-class Start(Section):
-    position: POINT = F(..., "the desired position at t = 0 (m)")
-    orientation: ORIENTATION = F(0.0, "the desired orientation at t = 0: an angle or a rotation")
-
-
 class Trajectory(Section):
-    start: Start | None = F(None, "defaults to the object's initial pose")
+    start: Pose | None = F(None, "the desired pose at t = 0 (null: the object's initial pose)")
     segments: Seq(SEGMENT, min_len=1) = F(..., "in order; each starts where the previous one ends")
 
 
@@ -478,11 +465,8 @@ class Threshold(Section):
         above = self.direction == "above"
         if self.off is not None and (self.off > self.on if above else self.off < self.on):
             relation = "<=" if above else ">="
-            raise Invalid(
-                f"off {self.off:g} must be {relation} on {self.on:g} with direction "
-                f"{self.direction!r}",
-                at="off",
-            )
+            message = f"off {self.off:g} must be {relation} on {self.on:g} with direction {self.direction!r}"
+            raise Invalid(message, at="off")
         return self
 
 
@@ -507,10 +491,8 @@ class FunctionTask(Section):
         dim = 1 if dim_of is None else len(getattr(self, dim_of))
         if isinstance(ref, list) and len(ref) not in (1, dim):
             rows = f"'{dim_of}' has {dim} entries" if dim_of else "the task has 1 row"
-            raise Invalid(
-                f"reference has {len(ref)} values but {rows}; give one number or {dim}",
-                at="reference",
-            )
+            message = f"reference has {len(ref)} values but {rows}; give one number or {dim}"
+            raise Invalid(message, at="reference")
         if self.mode == "bound" and self.lower is None and self.upper is None:
             raise Invalid("mode 'bound' needs 'lower' or 'upper' (or both)", at="mode")
         if self.lower is not None and self.upper is not None and self.lower > self.upper:
@@ -518,10 +500,8 @@ class FunctionTask(Section):
         return self
 
 
-def task_leaf(field: TaskField | Leaf) -> Leaf:
-    """The leaf of a task parameter declared as plain data (a :class:`Leaf` is used as is)."""
-    if isinstance(field, Leaf):
-        return field
+def task_leaf(field: TaskField) -> Leaf:
+    """The leaf of a task parameter declared as plain data."""
     bounds = {k: v for k in ("min", "max", "exclusive_min") if (v := getattr(field, k)) is not None}
     lengths: dict[str, Any] = {"min_len": field.min_len or 0, "max_len": field.max_len}
     number = Number(**bounds)
@@ -543,7 +523,7 @@ def _task_model(entry: TaskType) -> type[Section]:
     """The model of one registered task type (function tasks also get the common fields)."""
     fields: dict[str, Any] = {"type": (Literal[entry.name], entry.name)}
     for name, f in entry.fields.items():
-        fields[name] = (task_leaf(f), Field(getattr(f, "default", ...), description=f.description))
+        fields[name] = (task_leaf(f), Field(f.default, description=f.description))
     model: Any = create_model(
         f"Task_{entry.name}", __base__=FunctionTask if entry.function else Section, **fields
     )
@@ -559,14 +539,20 @@ class Level(Section):
 # -- Resolution, simulation, outputs ---------------------------------------------------------------
 
 
-FALLBACK = F([], "resolutions tried in turn when the main one fails")
-LIMITS = F("on", "the model's joint and surface limits as hard bounds (with-velocity: rates too)")
-GAMMA = F(0.5, "the model limits' velocity-damper fraction in (0, 1]")
-ENGINE = F("auto", "auto: the compiled core where it covers the stack; compiled; python")
-LIMITS_MODE, ENGINES = choice("on", "off", "with-velocity"), choice("auto", "python", "compiled")
+LIMITS, ENGINES = choice("on", "off", "with-velocity"), choice("auto", "python", "compiled")
 
 
-class ClikResolution(Section):
+class Resolution(Section):
+    """The keys of both methods."""
+
+    method: str
+    fallback: NAMES = F([], "resolutions tried in turn when the main one fails")
+    model_limits: LIMITS = F("on", "the model's limits as hard bounds (with-velocity: rates too)")
+    model_limits_gamma: FRACTION = F(0.5, "the model limits' velocity-damper fraction in (0, 1]")
+    engine: ENGINES = F("auto", "auto: compiled core where it covers the stack; compiled; python")
+
+
+class ClikResolution(Resolution):
     method: Literal["clik"] = "clik"
     inverse: choice(*INVERSES) = F("pinv", "pseudo-inverse (eq. 10), damped, transpose (eq. 12)")
     priority: choice(*PRIORITIES) = F(
@@ -583,13 +569,9 @@ class ClikResolution(Section):
         "binary", "a task's projector switched on and off, or blended by its gain (continuous)"
     )
     weights: NameMap(POSITIVE) = F({}, "{variable: w}: W of the weighted inverses (default 1)")
-    fallback: NAMES = FALLBACK
-    model_limits: LIMITS_MODE = LIMITS
-    model_limits_gamma: FRACTION = GAMMA
-    engine: ENGINES = ENGINE
 
 
-class HqpResolution(Section):
+class HqpResolution(Resolution):
     method: Literal["hqp"] = "hqp"
     backend: NAME = F("default", "default (DAQP native), daqp-hierarchical or a qpsolvers name")
     regularization: choice("min-norm", "none") = F(
@@ -597,10 +579,6 @@ class HqpResolution(Section):
     )
     damping: SCALE = F(0.0, "lambda of damped least squares in every level (0: strict)")
     options: NameMap(Raw()) = F({}, "backend settings overriding its preset (e.g. eps_abs)")
-    fallback: NAMES = FALLBACK
-    model_limits: LIMITS_MODE = LIMITS
-    model_limits_gamma: FRACTION = GAMMA
-    engine: ENGINES = ENGINE
 
 
 RESOLUTION = Tagged("method", ClikResolution, HqpResolution)
@@ -660,17 +638,16 @@ class Config(Section):
 
 
 TASK: Any = None
-LEVEL: type[Section] = Level
 CONFIG: type[Section] = Config
 
 
 def _follow_registry() -> None:
-    """(Re)build the task union, :data:`LEVEL` and :data:`CONFIG` from the registry."""
-    global TASK, LEVEL, CONFIG
+    """(Re)build the task union :data:`TASK` and :data:`CONFIG` from the registry."""
+    global TASK, CONFIG
     TASK = Tagged("type", *(_task_model(t) for t in task_types().values()))
     tasks: Any = (Seq(TASK, min_len=1), F(..., "the tasks of this level"))
-    LEVEL = create_model("Level", __base__=Level, tasks=tasks)
-    levels: Any = (Seq(LEVEL, min_len=1), Config.model_fields["levels"])
+    level = create_model("Level", __base__=Level, tasks=tasks)
+    levels: Any = (Seq(level, min_len=1), Config.model_fields["levels"])
     CONFIG = create_model("Config", __base__=Config, levels=levels)
 
 
