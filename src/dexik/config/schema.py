@@ -471,9 +471,7 @@ def read_config(
     """The document of ``source`` with its ``include`` read in and ``overrides`` applied (they may
     add keys the file leaves out: the model then refuses misspelt ones, naming ``--set``)."""
     node = source if isinstance(source, Node) else yamlio.load_yaml(source, filename=filename)
-    overrides = list(overrides)
-    node = yamlio.resolve_includes(node)
-    return yamlio.apply_overrides(node, overrides, allow_new=True) if overrides else node
+    return yamlio.apply_overrides(yamlio.resolve_includes(node), overrides, allow_new=True)
 
 
 def load_config(

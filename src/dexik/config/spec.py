@@ -140,6 +140,7 @@ NAME, NUM, SCALE, POSITIVE = Text(min_len=1), Number(), Number(min=0.0), Number(
 FRACTION = Number(exclusive_min=0.0, max=1.0)
 VEC2, VEC3, POINT = Seq(NUM, 2), Seq(NUM, 3), Seq(NUM, min_len=2, max_len=3)
 OPEN, OPT_NAME = Number(finite=False), Text(min_len=1, nullable=True)
+PAIR = Seq(OPEN, 2)  # a corner (u, v) of a patch, infinities allowed
 BOUNDS, JOINT_TYPE = Seq(OPEN, 2, check=_limits_in_order), choice("revolute", "prismatic")
 NAMES, DIRECTION = Seq(NAME), choice("above", "below")
 
@@ -167,9 +168,7 @@ class PlanarChain(Section):
     base_angle: NUM = F(0.0, "orientation of the first joint's frame (rad)")
     joints: Seq(NAME, min_len=1) = F(..., "joint names, from the base to the tip")
     lengths: Seq(POSITIVE, min_len=1) = F(..., "link lengths (m)")
-    types: Seq(JOINT_TYPE, nullable=True) = F(
-        None, "revolute or prismatic per joint (null: all revolute)"
-    )
+    types: Seq(JOINT_TYPE, nullable=True) = F(None, "revolute/prismatic per joint (null: revolute)")
     limits: NameMap(BOUNDS) = F({}, "{joint: [lower, upper]} joint limits (rad or m)")
     tip: NAME = F(..., "name of the fingertip frame at the chain's end")
 
@@ -215,12 +214,8 @@ class Hand(Section):
         None, "the fingertip (contact) frames of a URDF hand: links or {link, offset}"
     )
     root: OPT_NAME = F(None, "URDF link of the hand base")
-    mimic: choice("error", "independent", "linear") = F(
-        "linear", "URDF mimic joints: refused, independent, or linear q_full = M q + c"
-    )
-    mimic_pinned: choice("refuse", "allow") = F(
-        "refuse", "a joint whose mimic limits pin it: refused, or loaded immobilized"
-    )
+    mimic: choice("error", "independent", "linear") = F("linear", "URDF mimic joint handling")
+    mimic_pinned: choice("refuse", "allow") = F("refuse", "refuse or freeze mimic-pinned joints")
     package_path: Seq(NAME, nullable=True) = F(None, "directories searched first for package://PKG")
 
     @model_validator(mode="after")
@@ -231,10 +226,9 @@ class Hand(Section):
             raise Invalid("give either 'chains' or 'urdf', not both", at="urdf")
         if self.urdf is not None and self.fingertips is None:
             raise Invalid("a 'urdf' hand needs 'fingertips' (link names or {link, offset})")
-        if self.urdf is None:
-            for key in ("fingertips", "root", "package_path"):
-                if getattr(self, key) is not None:
-                    raise Invalid(f"'{key}' belongs to a 'urdf' hand", at=key)
+        for key in ("fingertips", "root", "package_path") if self.urdf is None else ():
+            if getattr(self, key) is not None:
+                raise Invalid(f"'{key}' belongs to a 'urdf' hand", at=key)
         return self
 
 
@@ -263,20 +257,14 @@ class CircleSurface(Section):
     bounds: BOUNDS = F([-INF, INF], "[lower, upper] of the polar angle xi along the rim (rad)")
 
 
-PATCH_BOUND = Seq(OPEN, 2)
-
-
 class Patch(Section):
-    lower: PATCH_BOUND = F([-INF, -INF], "lower bounds of the chart coordinates (u, v)")
-    upper: PATCH_BOUND = F([INF, INF], "upper bounds of the chart coordinates (u, v)")
+    lower: PAIR = F([-INF, -INF], "lower bounds of the chart coordinates (u, v)")
+    upper: PAIR = F([INF, INF], "upper bounds of the chart coordinates (u, v)")
 
 
 class SpherePatch(Section):
-    lower: PATCH_BOUND = F([-INF, -1.5], "lower bounds of (longitude, latitude) (rad)")
-    upper: PATCH_BOUND = F([INF, 1.5], "upper bounds of (longitude, latitude) (rad)")
-
-
-PATCH = F(Patch, "the patch of the surface a contact may use (xi = (u, v))")
+    lower: PAIR = F([-INF, -1.5], "lower bounds of (longitude, latitude) (rad)")
+    upper: PAIR = F([INF, 1.5], "upper bounds of (longitude, latitude) (rad)")
 
 
 class PlaneSurface(Section):
@@ -284,7 +272,7 @@ class PlaneSurface(Section):
     origin: VEC3 = F([0.0, 0.0, 0.0], "the plane's point at (u, v) = (0, 0) (m)")
     u_axis: VEC3 = F([1.0, 0.0, 0.0], "direction of the chart coordinate u (xi = (u, v), m)")
     v_axis: VEC3 = F([0.0, 1.0, 0.0], "direction of the chart coordinate v")
-    bounds: Patch = PATCH
+    bounds: Patch = F(Patch, "the patch of the surface a contact may use (xi = (u, v))")
 
 
 class SphereSurface(Section):
@@ -299,7 +287,7 @@ class CylinderSurface(Section):
     radius: POSITIVE = F(..., "radius of the cylinder (m)")
     center: VEC3 = F([0.0, 0.0, 0.0], "a point of the cylinder's axis, in the object frame (m)")
     axis: VEC3 = F([0.0, 0.0, 1.0], "direction of the cylinder's axis")
-    bounds: Patch = PATCH
+    bounds: Patch = F(Patch, "the patch of the surface a contact may use (xi = (u, v))")
 
 
 class BarShape(Section):
@@ -358,12 +346,8 @@ class Contact(Section):
     name: NAME = F(..., "the contact's name: its variables are theta_<name>, xi_<name>")
     finger: NAME = F(..., "fingertip frame")
     surface: NAME = F(..., "the object surface touched (a key of system.object.surfaces)")
-    type: choice(*sorted(CONTACT_TYPES)) = F(
-        ..., "point (point contact without friction), hard (hard finger) or soft (soft finger)"
-    )
-    xi: AnyOf(NUM, Seq(NUM, min_len=1, max_len=2)) = F(
-        ..., "the contact point's initial surface coordinates (1 planar, 2 spatial)"
-    )
+    type: choice(*sorted(CONTACT_TYPES)) = F(..., "point (frictionless), hard or soft finger")
+    xi: AnyOf(NUM, Seq(NUM, min_len=1, max_len=2)) = F(..., "the initial xi (1 planar, 2 spatial)")
     theta: AnyOf(choice("auto"), NUM, Seq(NUM, min_len=1, max_len=3)) = F(
         "auto", "'auto' computes the angles that close the contact at the initial state"
     )
@@ -559,24 +543,18 @@ class ClikResolution(Resolution):
         "augmented", "null space of all the tasks above (eq. 13), of the level above, or recursive"
     )
     damping: SCALE = F(1e-2, "lambda of the damped inverse with damping_mode fixed")
-    damping_mode: choice(*DAMPING_MODES) = F(
-        "fixed", "fixed: lambda = damping; adaptive: up to lambda_max below epsilon"
-    )
+    damping_mode: choice(*DAMPING_MODES) = F("fixed", "fixed: damping; adaptive: up to lambda_max")
     epsilon: POSITIVE = F(1e-2, "the singular value below which adaptive damping starts")
     lambda_max: POSITIVE = F(1e-1, "the largest damping of the adaptive law")
     decentralized: Flag() = F(False, "the main task finger by finger (no shared joints)")
-    activation: choice(*ACTIVATIONS) = F(
-        "binary", "a task's projector switched on and off, or blended by its gain (continuous)"
-    )
+    activation: choice(*ACTIVATIONS) = F("binary", "projectors switched, or blended by the gain")
     weights: NameMap(POSITIVE) = F({}, "{variable: w}: W of the weighted inverses (default 1)")
 
 
 class HqpResolution(Resolution):
     method: Literal["hqp"] = "hqp"
     backend: NAME = F("default", "default (DAQP native), daqp-hierarchical or a qpsolvers name")
-    regularization: choice("min-norm", "none") = F(
-        "min-norm", "min-norm: the smallest ||xdot|| among the optima; none: any optimum"
-    )
+    regularization: choice("min-norm", "none") = F("min-norm", "smallest-||xdot|| optimum, or any")
     damping: SCALE = F(0.0, "lambda of damped least squares in every level (0: strict)")
     options: NameMap(Raw()) = F({}, "backend settings overriding its preset (e.g. eps_abs)")
 
@@ -607,9 +585,7 @@ class Outputs(Section):
     signal_figures: Seq(SignalFigure) = F([], "figures of one recorded signal each")
     figures: Flag() = F(True, "draw the figures of the run (PNG)")
     gif: Flag() = F(True, "also write the animation motion.gif")
-    timing: choice("separate", "inline") = F(
-        "separate", "separate: timings in timing.json only; inline: also in metrics.json"
-    )
+    timing: choice("separate", "inline") = F("separate", "timing.json only, or also metrics.json")
 
 
 def _required_without_include(schema: dict[str, Any]) -> None:
@@ -628,9 +604,7 @@ class Config(Section):
     levels: Any = F(..., "the priority levels, highest first; a level's tasks are solved together")
     resolution: RESOLUTION = F(..., "method clik (eqs. 10-13) or hqp (hierarchical QP)")
     simulation: Simulation = F(..., "the closed-loop integration")
-    signals: NameMap(NameMap(NUM, min_len=1)) = F(
-        {}, "{name: {variable: coefficient}}: linear combinations recorded as time series"
-    )
+    signals: NameMap(NameMap(NUM, min_len=1)) = F({}, "recorded linear combinations of variables")
     outputs: Outputs = F(Outputs, "what a run writes besides the time series and metrics")
 
 
