@@ -282,8 +282,7 @@ class Flag(Leaf):
         return self.wrong(value, "numbers are not booleans" if isinstance(value, int) else None)
 
 
-class Raw(Leaf):
-    """Anything: the value as plain data."""
+Raw = Leaf  # anything: the value as plain data
 
 
 # -- Containers: pydantic's list, dict and unions, with dexik's words for their own shape ---------
@@ -436,8 +435,7 @@ class Tagged(AnyOf):
 
 
 def _descend(node: Node, loc: Iterable[Any]) -> Node:
-    """The node that ``loc`` names; parts that are not in the document (union tags) are
-    skipped."""
+    """The node that ``loc`` names (its parts not in the document, union tags, are skipped)."""
     for part in loc:
         if (node.is_mapping and part in node) or (
             node.is_sequence and isinstance(part, int) and -len(node) <= part < len(node)
@@ -488,5 +486,4 @@ def load_config(
         validated = model.model_validate(node.to_python())
     except pydantic.ValidationError as exc:
         raise _from_pydantic(node, exc.errors(include_url=False)[0]) from None
-    data: dict[str, Any] = validated.model_dump(by_alias=True, warnings=False)
-    return data
+    return validated.model_dump(by_alias=True, warnings=False)

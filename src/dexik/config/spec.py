@@ -416,23 +416,21 @@ class ConstantGain(Section):
     scale: SCALE = F(..., "the constant gain k")
 
 
-class RampGain(Section):
-    law: Literal["ramp"] = "ramp"
-    scale: SCALE = F(..., "the gain's largest value k_max")
-    start: NUM = F(..., "the value of the task variable where the gain is 0")
-    width: POSITIVE = F(..., "the task-variable range over which the gain rises to scale")
-    direction: DIRECTION = F("above", "the gain rises as the variable grows past start, or falls")
-
-
-class SmoothStepGain(RampGain):
-    law: Literal["smooth_step"] = "smooth_step"  # type: ignore[assignment]
-
-
 class SaturatingGain(Section):
     law: Literal["saturating"] = "saturating"
     scale: SCALE = F(..., "the gain's largest value k_max")
     width: POSITIVE = F(..., "the task-variable range over which the gain rises to scale")
     start: NUM = F(0.0, "the value of the task variable where the gain is 0")
+
+
+class RampGain(SaturatingGain):
+    law: Literal["ramp"] = "ramp"  # type: ignore[assignment]
+    start: NUM = F(..., "the value of the task variable where the gain is 0")
+    direction: DIRECTION = F("above", "the gain rises as the variable grows past start, or falls")
+
+
+class SmoothStepGain(RampGain):
+    law: Literal["smooth_step"] = "smooth_step"  # type: ignore[assignment]
 
 
 GAIN = Tagged("law", ConstantGain, RampGain, SmoothStepGain, SaturatingGain)
