@@ -56,9 +56,8 @@ class Section(BaseModel):
         return {f.alias or n: f for n, f in cls.model_fields.items()}
 
     @classmethod
-    def expected(cls) -> str:
-        names = [k for k in cls.yaml_keys() if not (cls.union and k == cls.union[0])]
-        return "a mapping with keys " + ", ".join(names) if names else "a mapping"
+    def expected(cls) -> str:  # a variant's: never asked (Tagged says it)
+        return "a mapping with keys " + ", ".join(cls.yaml_keys())
 
     @model_validator(mode="before")
     @classmethod
@@ -506,9 +505,8 @@ def _task_model(entry: TaskType) -> type[Section]:
     fields: dict[str, Any] = {"type": (Literal[entry.name], entry.name)}
     for name, f in entry.fields.items():
         fields[name] = (task_leaf(f), Field(f.default, description=f.description))
-    model: Any = create_model(
-        f"Task_{entry.name}", __base__=FunctionTask if entry.function else Section, **fields
-    )
+    base = FunctionTask if entry.function else Section
+    model: Any = create_model(f"Task_{entry.name}", __base__=base, **fields)
     model.dim_of = entry.dim_of
     return model
 
