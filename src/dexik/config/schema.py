@@ -194,12 +194,10 @@ class Number(Leaf):
     exclusive_min: float | None = None
     finite: bool = True
 
-    def _bounds(self) -> str:
-        bounds = [(">=", self.min), (">", self.exclusive_min), ("<=", self.max)]
-        return " and ".join(f"{op} {x:g}" for op, x in bounds if x is not None)
-
     def expected(self) -> str:
-        return f"a number {self._bounds()}".rstrip()
+        bounds = [(">=", self.min), (">", self.exclusive_min), ("<=", self.max)]
+        limits = " and ".join(f"{op} {x:g}" for op, x in bounds if x is not None)
+        return f"a number {limits}".rstrip()
 
     def native(self) -> Any:
         """A float: ``prepare`` has evaluated the text (the JSON Schema also accepts text)."""
@@ -231,7 +229,7 @@ class Number(Leaf):
     def refuse(self, value: Any, prepared: Any, error: str) -> Invalid:
         got = self._got(value, prepared)
         if error == "finite_number":
-            expected = f"a finite number {self._bounds()}".rstrip()
+            expected = self.expected().replace("a number", "a finite number")
             nan = "NaN and " if not isinstance(value, str) or math.isnan(prepared) else ""
             return Invalid(f"expected {expected}, got {got} ({nan}infinities are not allowed here)")
         why = {bool: "a boolean is not a number", int: "too large for a float"}
