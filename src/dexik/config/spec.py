@@ -8,7 +8,7 @@ and ``law`` choose the variant of a :class:`Tagged` union. Adding a key is one l
     engine: choice("auto", "python", "compiled") = F("auto", "the compiled core or Python")
 
 Task types come from :mod:`dexik.tasks.registry` (each task file declares its own fields as plain
-data); :data:`TASK`, :data:`LEVEL` and :data:`CONFIG` follow the registry.
+data); :data:`TASK` and :data:`CONFIG` follow the registry.
 """
 
 import math
@@ -56,9 +56,8 @@ class Section(BaseModel):
         return {f.alias or n: f for n, f in cls.model_fields.items()}
 
     @classmethod
-    def expected(cls) -> str:
-        names = [k for k in cls.yaml_keys() if not (cls.union and k == cls.union[0])]
-        return "a mapping with keys " + ", ".join(names) if names else "a mapping"
+    def expected(cls) -> str:  # a variant's: never asked (Tagged says it)
+        return "a mapping with keys " + ", ".join(cls.yaml_keys())
 
     @model_validator(mode="before")
     @classmethod
@@ -86,17 +85,13 @@ class Section(BaseModel):
         two levels below (``integrator`` at the top level: an indentation slip)."""
         if cls.union is not None:
             name, tag, variants = cls.union
-            owners = [t for t, v in variants.items() if key in v.yaml_keys()]
-            if owners:
+            if owners := [t for t, v in variants.items() if key in v.yaml_keys()]:
                 tags = " or ".join(f"{name}: {t}" for t in owners)
                 return f"{key!r} belongs to {tags}, not to {name}: {tag}"
-        paths: list[str] = []
-        for path, *_ in walk("", cls, depth=3):  # the keys one or two mappings down
-            parent, _, name = path.rpartition(".")
-            if name == key and parent and parent not in paths:
-                paths.append(parent)
-        if paths:
-            return f"{key!r} is a key of {' or '.join(repr(p) for p in paths[:3])}: is it indented wrongly?"
+        below = [path.rpartition(".") for path, *_ in walk("", cls, depth=3)]
+        if paths := list(dict.fromkeys(parent for parent, _, k in below if parent and k == key)):
+            where = " or ".join(map(repr, paths[:3]))
+            return f"{key!r} is a key of {where}: is it indented wrongly?"
         return None
 
 
@@ -130,9 +125,10 @@ def walk(
                     yield from walk(sub, f.annotation, depth - 1)
 
 
-def _limits_in_order(v: list[float]) -> None:
+def _limits_in_order(v: list[float]) -> list[float]:
     if v[0] > v[1]:
         raise Invalid(f"lower bound {v[0]:g} is above upper bound {v[1]:g}")
+    return v
 
 
 def choice(*names: str, nullable: bool = False) -> Text:
@@ -143,6 +139,7 @@ NAME, NUM, SCALE, POSITIVE = Text(min_len=1), Number(), Number(min=0.0), Number(
 FRACTION = Number(exclusive_min=0.0, max=1.0)
 VEC2, VEC3, POINT = Seq(NUM, 2), Seq(NUM, 3), Seq(NUM, min_len=2, max_len=3)
 OPEN, OPT_NAME = Number(finite=False), Text(min_len=1, nullable=True)
+PAIR = Seq(OPEN, 2)  # a corner (u, v) of a patch, infinities allowed
 BOUNDS, JOINT_TYPE = Seq(OPEN, 2, check=_limits_in_order), choice("revolute", "prismatic")
 NAMES, DIRECTION = Seq(NAME), choice("above", "below")
 
@@ -170,19 +167,15 @@ class PlanarChain(Section):
     base_angle: NUM = F(0.0, "orientation of the first joint's frame (rad)")
     joints: Seq(NAME, min_len=1) = F(..., "joint names, from the base to the tip")
     lengths: Seq(POSITIVE, min_len=1) = F(..., "link lengths (m)")
-    types: Seq(JOINT_TYPE, nullable=True) = F(
-        None, "revolute or prismatic per joint (null: all revolute)"
-    )
+    types: Seq(JOINT_TYPE, nullable=True) = F(None, "revolute/prismatic per joint (null: revolute)")
     limits: NameMap(BOUNDS) = F({}, "{joint: [lower, upper]} joint limits (rad or m)")
     tip: NAME = F(..., "name of the fingertip frame at the chain's end")
 
     @model_validator(mode="after")
     def _lengths_match(self) -> "PlanarChain":
         if len(self.joints) != len(self.lengths):
-            raise Invalid(
-                f"{len(self.joints)} joints but {len(self.lengths)} lengths; they must match",
-                at="lengths",
-            )
+            message = f"{len(self.joints)} joints but {len(self.lengths)} lengths; they must match"
+            raise Invalid(message, at="lengths")
         for name in (n for n in self.limits if n not in self.joints):
             joints = ", ".join(map(repr, self.joints))
             message = f"limits name {name!r}, not a joint of this chain ({joints})"
@@ -220,12 +213,8 @@ class Hand(Section):
         None, "the fingertip (contact) frames of a URDF hand: links or {link, offset}"
     )
     root: OPT_NAME = F(None, "URDF link of the hand base")
-    mimic: choice("error", "independent", "linear") = F(
-        "linear", "URDF mimic joints: refused, independent, or linear q_full = M q + c"
-    )
-    mimic_pinned: choice("refuse", "allow") = F(
-        "refuse", "a joint whose mimic limits pin it: refused, or loaded immobilized"
-    )
+    mimic: choice("error", "independent", "linear") = F("linear", "URDF mimic joint handling")
+    mimic_pinned: choice("refuse", "allow") = F("refuse", "refuse or freeze mimic-pinned joints")
     package_path: Seq(NAME, nullable=True) = F(None, "directories searched first for package://PKG")
 
     @model_validator(mode="after")
@@ -236,10 +225,9 @@ class Hand(Section):
             raise Invalid("give either 'chains' or 'urdf', not both", at="urdf")
         if self.urdf is not None and self.fingertips is None:
             raise Invalid("a 'urdf' hand needs 'fingertips' (link names or {link, offset})")
-        if self.urdf is None:
-            for key in ("fingertips", "root", "package_path"):
-                if getattr(self, key) is not None:
-                    raise Invalid(f"'{key}' belongs to a 'urdf' hand", at=key)
+        for key in ("fingertips", "root", "package_path") if self.urdf is None else ():
+            if getattr(self, key) is not None:
+                raise Invalid(f"'{key}' belongs to a 'urdf' hand", at=key)
         return self
 
 
@@ -250,9 +238,7 @@ class BarFace(Section):
     type: Literal["bar_face"] = "bar_face"
     side: choice("top", "bottom") = F(..., "top (normal +y) or bottom (normal -y)")
     half_thickness: POSITIVE = F(..., "the face's offset from the bar's mid-line (m)")
-    half_length: Number(exclusive_min=0.0, finite=False) = F(
-        INF, "xi in [-half_length, half_length]"
-    )
+    half_length: Number(exclusive_min=0.0, finite=False) = F(INF, "|xi| <= half_length (m)")
 
 
 class LineSurface(Section):
@@ -270,20 +256,14 @@ class CircleSurface(Section):
     bounds: BOUNDS = F([-INF, INF], "[lower, upper] of the polar angle xi along the rim (rad)")
 
 
-PATCH_BOUND = Seq(OPEN, 2)
-
-
 class Patch(Section):
-    lower: PATCH_BOUND = F([-INF, -INF], "lower bounds of the chart coordinates (u, v)")
-    upper: PATCH_BOUND = F([INF, INF], "upper bounds of the chart coordinates (u, v)")
+    lower: PAIR = F([-INF, -INF], "lower bounds of the chart coordinates (u, v)")
+    upper: PAIR = F([INF, INF], "upper bounds of the chart coordinates (u, v)")
 
 
 class SpherePatch(Section):
-    lower: PATCH_BOUND = F([-INF, -1.5], "lower bounds of (longitude, latitude) (rad)")
-    upper: PATCH_BOUND = F([INF, 1.5], "upper bounds of (longitude, latitude) (rad)")
-
-
-PATCH = F(Patch, "the patch of the surface a contact may use (xi = (u, v))")
+    lower: PAIR = F([-INF, -1.5], "lower bounds of (longitude, latitude) (rad)")
+    upper: PAIR = F([INF, 1.5], "upper bounds of (longitude, latitude) (rad)")
 
 
 class PlaneSurface(Section):
@@ -291,7 +271,7 @@ class PlaneSurface(Section):
     origin: VEC3 = F([0.0, 0.0, 0.0], "the plane's point at (u, v) = (0, 0) (m)")
     u_axis: VEC3 = F([1.0, 0.0, 0.0], "direction of the chart coordinate u (xi = (u, v), m)")
     v_axis: VEC3 = F([0.0, 1.0, 0.0], "direction of the chart coordinate v")
-    bounds: Patch = PATCH
+    bounds: Patch = F(Patch, "the patch of the surface a contact may use (xi = (u, v))")
 
 
 class SphereSurface(Section):
@@ -306,7 +286,7 @@ class CylinderSurface(Section):
     radius: POSITIVE = F(..., "radius of the cylinder (m)")
     center: VEC3 = F([0.0, 0.0, 0.0], "a point of the cylinder's axis, in the object frame (m)")
     axis: VEC3 = F([0.0, 0.0, 1.0], "direction of the cylinder's axis")
-    bounds: Patch = PATCH
+    bounds: Patch = F(Patch, "the patch of the surface a contact may use (xi = (u, v))")
 
 
 class BarShape(Section):
@@ -345,8 +325,8 @@ ORIENTATION = AnyOf(NUM, ROTATION)
 
 
 class Pose(Section):
-    position: POINT = F(..., "the object frame's position: [x, y] or [x, y, z] (m)")
-    orientation: ORIENTATION = F(0.0, "the object frame's orientation: an angle or a rotation")
+    position: POINT = F(..., "the position: [x, y] or [x, y, z] (m)")
+    orientation: ORIENTATION = F(0.0, "the orientation: an angle (planar) or a rotation")
 
 
 SURFACE = Tagged(
@@ -365,12 +345,8 @@ class Contact(Section):
     name: NAME = F(..., "the contact's name: its variables are theta_<name>, xi_<name>")
     finger: NAME = F(..., "fingertip frame")
     surface: NAME = F(..., "the object surface touched (a key of system.object.surfaces)")
-    type: choice(*sorted(CONTACT_TYPES)) = F(
-        ..., "point (point contact without friction), hard (hard finger) or soft (soft finger)"
-    )
-    xi: AnyOf(NUM, Seq(NUM, min_len=1, max_len=2)) = F(
-        ..., "the contact point's initial surface coordinates (1 planar, 2 spatial)"
-    )
+    type: choice(*sorted(CONTACT_TYPES)) = F(..., "point (frictionless), hard or soft finger")
+    xi: AnyOf(NUM, Seq(NUM, min_len=1, max_len=2)) = F(..., "the initial xi (1 planar, 2 spatial)")
     theta: AnyOf(choice("auto"), NUM, Seq(NUM, min_len=1, max_len=3)) = F(
         "auto", "'auto' computes the angles that close the contact at the initial state"
     )
@@ -426,13 +402,8 @@ class ArcSegment(Section):
 SEGMENT = Tagged("type", Pause, LineSegment, ArcSegment)
 
 
-class Start(Section):
-    position: POINT = F(..., "the desired position at t = 0 (m)")
-    orientation: ORIENTATION = F(0.0, "the desired orientation at t = 0: an angle or a rotation")
-
-
 class Trajectory(Section):
-    start: Start | None = F(None, "defaults to the object's initial pose")
+    start: Pose | None = F(None, "the desired pose at t = 0 (null: the object's initial pose)")
     segments: Seq(SEGMENT, min_len=1) = F(..., "in order; each starts where the previous one ends")
 
 
@@ -444,23 +415,21 @@ class ConstantGain(Section):
     scale: SCALE = F(..., "the constant gain k")
 
 
-class RampGain(Section):
-    law: Literal["ramp"] = "ramp"
-    scale: SCALE = F(..., "the gain's largest value k_max")
-    start: NUM = F(..., "the value of the task variable where the gain is 0")
-    width: POSITIVE = F(..., "the task-variable range over which the gain rises to scale")
-    direction: DIRECTION = F("above", "the gain rises as the variable grows past start, or falls")
-
-
-class SmoothStepGain(RampGain):
-    law: Literal["smooth_step"] = "smooth_step"  # type: ignore[assignment]
-
-
 class SaturatingGain(Section):
     law: Literal["saturating"] = "saturating"
     scale: SCALE = F(..., "the gain's largest value k_max")
     width: POSITIVE = F(..., "the task-variable range over which the gain rises to scale")
     start: NUM = F(0.0, "the value of the task variable where the gain is 0")
+
+
+class RampGain(SaturatingGain):
+    law: Literal["ramp"] = "ramp"  # type: ignore[assignment]
+    start: NUM = F(..., "the value of the task variable where the gain is 0")
+    direction: DIRECTION = F("above", "the gain rises as the variable grows past start, or falls")
+
+
+class SmoothStepGain(RampGain):
+    law: Literal["smooth_step"] = "smooth_step"  # type: ignore[assignment]
 
 
 GAIN = Tagged("law", ConstantGain, RampGain, SmoothStepGain, SaturatingGain)
@@ -477,11 +446,8 @@ class Threshold(Section):
         above = self.direction == "above"
         if self.off is not None and (self.off > self.on if above else self.off < self.on):
             relation = "<=" if above else ">="
-            raise Invalid(
-                f"off {self.off:g} must be {relation} on {self.on:g} with direction "
-                f"{self.direction!r}",
-                at="off",
-            )
+            message = f"off {self.off:g} must be {relation} on {self.on:g} with direction {self.direction!r}"
+            raise Invalid(message, at="off")
         return self
 
 
@@ -506,10 +472,8 @@ class FunctionTask(Section):
         dim = 1 if dim_of is None else len(getattr(self, dim_of))
         if isinstance(ref, list) and len(ref) not in (1, dim):
             rows = f"'{dim_of}' has {dim} entries" if dim_of else "the task has 1 row"
-            raise Invalid(
-                f"reference has {len(ref)} values but {rows}; give one number or {dim}",
-                at="reference",
-            )
+            message = f"reference has {len(ref)} values but {rows}; give one number or {dim}"
+            raise Invalid(message, at="reference")
         if self.mode == "bound" and self.lower is None and self.upper is None:
             raise Invalid("mode 'bound' needs 'lower' or 'upper' (or both)", at="mode")
         if self.lower is not None and self.upper is not None and self.lower > self.upper:
@@ -517,10 +481,8 @@ class FunctionTask(Section):
         return self
 
 
-def task_leaf(field: TaskField | Leaf) -> Leaf:
-    """The leaf of a task parameter declared as plain data (a :class:`Leaf` is used as is)."""
-    if isinstance(field, Leaf):
-        return field
+def task_leaf(field: TaskField) -> Leaf:
+    """The leaf of a task parameter declared as plain data."""
     bounds = {k: v for k in ("min", "max", "exclusive_min") if (v := getattr(field, k)) is not None}
     lengths: dict[str, Any] = {"min_len": field.min_len or 0, "max_len": field.max_len}
     number = Number(**bounds)
@@ -542,10 +504,9 @@ def _task_model(entry: TaskType) -> type[Section]:
     """The model of one registered task type (function tasks also get the common fields)."""
     fields: dict[str, Any] = {"type": (Literal[entry.name], entry.name)}
     for name, f in entry.fields.items():
-        fields[name] = (task_leaf(f), Field(getattr(f, "default", ...), description=f.description))
-    model: Any = create_model(
-        f"Task_{entry.name}", __base__=FunctionTask if entry.function else Section, **fields
-    )
+        fields[name] = (task_leaf(f), Field(f.default, description=f.description))
+    base = FunctionTask if entry.function else Section
+    model: Any = create_model(f"Task_{entry.name}", __base__=base, **fields)
     model.dim_of = entry.dim_of
     return model
 
@@ -558,48 +519,40 @@ class Level(Section):
 # -- Resolution, simulation, outputs ---------------------------------------------------------------
 
 
-FALLBACK = F([], "resolutions tried in turn when the main one fails")
-LIMITS = F("on", "the model's joint and surface limits as hard bounds (with-velocity: rates too)")
-GAMMA = F(0.5, "the model limits' velocity-damper fraction in (0, 1]")
-ENGINE = F("auto", "auto: the compiled core where it covers the stack; compiled; python")
-LIMITS_MODE, ENGINES = choice("on", "off", "with-velocity"), choice("auto", "python", "compiled")
+LIMITS, ENGINES = choice("on", "off", "with-velocity"), choice("auto", "python", "compiled")
 
 
-class ClikResolution(Section):
+class Resolution(Section):
+    """The keys of both methods."""
+
+    method: str
+    fallback: NAMES = F([], "resolutions tried in turn when the main one fails")
+    model_limits: LIMITS = F("on", "the model's limits as hard bounds (with-velocity: rates too)")
+    model_limits_gamma: FRACTION = F(0.5, "the model limits' velocity-damper fraction in (0, 1]")
+    engine: ENGINES = F("auto", "auto: compiled core where it covers the stack; compiled; python")
+
+
+class ClikResolution(Resolution):
     method: Literal["clik"] = "clik"
     inverse: choice(*INVERSES) = F("pinv", "pseudo-inverse (eq. 10), damped, transpose (eq. 12)")
     priority: choice(*PRIORITIES) = F(
         "augmented", "null space of all the tasks above (eq. 13), of the level above, or recursive"
     )
     damping: SCALE = F(1e-2, "lambda of the damped inverse with damping_mode fixed")
-    damping_mode: choice(*DAMPING_MODES) = F(
-        "fixed", "fixed: lambda = damping; adaptive: up to lambda_max below epsilon"
-    )
+    damping_mode: choice(*DAMPING_MODES) = F("fixed", "fixed: damping; adaptive: up to lambda_max")
     epsilon: POSITIVE = F(1e-2, "the singular value below which adaptive damping starts")
     lambda_max: POSITIVE = F(1e-1, "the largest damping of the adaptive law")
     decentralized: Flag() = F(False, "the main task finger by finger (no shared joints)")
-    activation: choice(*ACTIVATIONS) = F(
-        "binary", "a task's projector switched on and off, or blended by its gain (continuous)"
-    )
+    activation: choice(*ACTIVATIONS) = F("binary", "projectors switched, or blended by the gain")
     weights: NameMap(POSITIVE) = F({}, "{variable: w}: W of the weighted inverses (default 1)")
-    fallback: NAMES = FALLBACK
-    model_limits: LIMITS_MODE = LIMITS
-    model_limits_gamma: FRACTION = GAMMA
-    engine: ENGINES = ENGINE
 
 
-class HqpResolution(Section):
+class HqpResolution(Resolution):
     method: Literal["hqp"] = "hqp"
     backend: NAME = F("default", "default (DAQP native), daqp-hierarchical or a qpsolvers name")
-    regularization: choice("min-norm", "none") = F(
-        "min-norm", "min-norm: the smallest ||xdot|| among the optima; none: any optimum"
-    )
+    regularization: choice("min-norm", "none") = F("min-norm", "smallest-||xdot|| optimum, or any")
     damping: SCALE = F(0.0, "lambda of damped least squares in every level (0: strict)")
     options: NameMap(Raw()) = F({}, "backend settings overriding its preset (e.g. eps_abs)")
-    fallback: NAMES = FALLBACK
-    model_limits: LIMITS_MODE = LIMITS
-    model_limits_gamma: FRACTION = GAMMA
-    engine: ENGINES = ENGINE
 
 
 RESOLUTION = Tagged("method", ClikResolution, HqpResolution)
@@ -628,9 +581,7 @@ class Outputs(Section):
     signal_figures: Seq(SignalFigure) = F([], "figures of one recorded signal each")
     figures: Flag() = F(True, "draw the figures of the run (PNG)")
     gif: Flag() = F(True, "also write the animation motion.gif")
-    timing: choice("separate", "inline") = F(
-        "separate", "separate: timings in timing.json only; inline: also in metrics.json"
-    )
+    timing: choice("separate", "inline") = F("separate", "timing.json only, or also metrics.json")
 
 
 def _required_without_include(schema: dict[str, Any]) -> None:
@@ -649,9 +600,7 @@ class Config(Section):
     levels: Any = F(..., "the priority levels, highest first; a level's tasks are solved together")
     resolution: RESOLUTION = F(..., "method clik (eqs. 10-13) or hqp (hierarchical QP)")
     simulation: Simulation = F(..., "the closed-loop integration")
-    signals: NameMap(NameMap(NUM, min_len=1)) = F(
-        {}, "{name: {variable: coefficient}}: linear combinations recorded as time series"
-    )
+    signals: NameMap(NameMap(NUM, min_len=1)) = F({}, "recorded linear combinations of variables")
     outputs: Outputs = F(Outputs, "what a run writes besides the time series and metrics")
 
 
@@ -659,17 +608,16 @@ class Config(Section):
 
 
 TASK: Any = None
-LEVEL: type[Section] = Level
 CONFIG: type[Section] = Config
 
 
 def _follow_registry() -> None:
-    """(Re)build the task union, :data:`LEVEL` and :data:`CONFIG` from the registry."""
-    global TASK, LEVEL, CONFIG
+    """(Re)build the task union :data:`TASK` and :data:`CONFIG` from the registry."""
+    global TASK, CONFIG
     TASK = Tagged("type", *(_task_model(t) for t in task_types().values()))
     tasks: Any = (Seq(TASK, min_len=1), F(..., "the tasks of this level"))
-    LEVEL = create_model("Level", __base__=Level, tasks=tasks)
-    levels: Any = (Seq(LEVEL, min_len=1), Config.model_fields["levels"])
+    level = create_model("Level", __base__=Level, tasks=tasks)
+    levels: Any = (Seq(level, min_len=1), Config.model_fields["levels"])
     CONFIG = create_model("Config", __base__=Config, levels=levels)
 
 
