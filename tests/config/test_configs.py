@@ -360,7 +360,7 @@ def test_a_solver_option_error_is_located_at_its_key(
             "  segments:\n",
             "  start: {position: [0.0, 0.0, 0.0575], orientation: {axis: [0, 0, 0], angle: 0.3}}\n"
             "  segments:\n",
-            "trajectory.start",
+            "trajectory.start.orientation",
         ),
     ],
 )
@@ -378,3 +378,39 @@ def test_a_zero_rotation_axis_is_located_at_its_pose(
     first = new.splitlines()[0]
     line = next(i for i, t in enumerate(bad.read_text().splitlines(), 1) if first in t)
     assert (info.value.path, info.value.line, info.value.key) == (str(bad), line, key)
+
+
+@pytest.mark.parametrize(
+    ("config", "override", "key"),
+    [
+        (
+            "bar_hqp.yaml",
+            "system.object.pose.orientation={axis: [1.0, 0.0, 0.0], angle: 0.1}",
+            "system.object.pose.orientation",
+        ),
+        (
+            "bar_hqp.yaml",
+            "trajectory.start={position: [0.0, 0.0], orientation: {rpy: [0.0, 0.0, 0.1], "
+            "type: rpy}}",
+            "trajectory.start.orientation",
+        ),
+        (
+            "bar_hqp.yaml",
+            "trajectory.segments[1].orientation={axis: [0.0, 0.0, 1.0], angle: 0.1}",
+            "trajectory.segments[1].orientation",
+        ),
+        (  # a spatial grasp's trajectory started at [x, y]: its first rotation is refused
+            "sphere_hqp.yaml",
+            "trajectory.start={position: [0.0, 0.0]}",
+            "trajectory.segments[1].orientation",
+        ),
+    ],
+)
+def test_a_rotation_in_a_planar_pose_is_refused_at_its_key(
+    config: str, override: str, key: str
+) -> None:
+    """A planar pose (position [x, y]) takes an angle: a rotation mapping there (which the schema
+    accepts for spatial poses) is refused at its key, not dropped or failed on inside."""
+    with pytest.raises(ConfigError, match=r"a planar pose \(position \[x, y\]\) takes") as info:
+        load_experiment(ROOT / "configs" / config, overrides=[override], figures=False)
+    assert info.value.key == key and "give the position as [x, y, z]" in str(info.value)

@@ -91,6 +91,20 @@ def _located(
         raise _error_at(where, exc.at or ((at,) if at else ()), reason, alias or {}) from exc
 
 
+def _planar_angle(spec: Any) -> float:
+    """The orientation of a planar pose: an angle (a rotation mapping is refused)."""
+    if isinstance(spec, dict):
+        message = "a planar pose (position [x, y]) takes its orientation as an angle (rad), got"
+        hint = "a rotation mapping; give the position as [x, y, z] for a spatial pose"
+        raise ConfigError(f"{message} {hint}", key="orientation")
+    return float(spec)
+
+
+def _pose_rotation(spec: Any, planar: bool) -> np.ndarray:
+    """The rotation matrix of a pose's orientation (of a planar pose: of its angle)."""
+    return _rotation(_planar_angle(spec) if planar else spec)
+
+
 def _rotation(spec: Any) -> np.ndarray:
     if isinstance(spec, (int, float)):
         return rot_z(float(spec))
@@ -185,7 +199,8 @@ def build_grasp(data: dict[str, Any], node: Node) -> tuple[GraspModel, np.ndarra
         make = partial(Contact, c["name"], c["finger"], surface, c["type"], xi=c["xi"], theta=theta)
         contacts.append(_located(c_node, make))
     mode, pose = data["initial"]["closure"], obj["pose"]
-    turn = partial(_rotation, pose["orientation"])  # a zero axis: located at the orientation
+    planar, value = len(pose["position"]) == 2, pose["orientation"]
+    turn = partial(_pose_rotation, value, planar)  # a zero axis: located at the orientation
     rotation = _located(node["object"]["pose"], turn, key="orientation")
     options = {"closure": mode, "tol": data["closure_tolerance"], "name": hand.name}
     options.update(object_position=pose["position"], object_orientation=rotation)
@@ -205,7 +220,7 @@ def _segment(seg: dict[str, Any], start: tuple[Any, Any], planar: bool) -> tuple
         return Pause(seg["duration"]), start
     o = None
     if seg["orientation"] is not None:
-        end = float(seg["orientation"]) if planar else _rotation(seg["orientation"])
+        end = _planar_angle(seg["orientation"]) if planar else _rotation(seg["orientation"])
         o, orientation = InterpolatedOrientation(orientation, end), end
     options = {k: v for k, v in seg.items() if k not in ("type", "from", "to", "orientation")}
     if seg["type"] == "arc":
@@ -221,8 +236,9 @@ def build_trajectory(data: dict[str, Any], node: Node, object_pose: dict[str, An
     start = data["start"] or object_pose
     position = np.asarray(start["position"], dtype=float)
     planar = position.size == 2
-    read = float if planar else _rotation  # an angle, or a rotation (a zero axis: located)
-    orientation: Any = _located(node, partial(read, start["orientation"]), key="start")
+    read = _planar_angle if planar else _rotation  # an angle, or a rotation (a zero axis)
+    at = (node["start"], "orientation") if data["start"] else (node, "start")
+    orientation: Any = _located(at[0], partial(read, start["orientation"]), key=at[1])
     start_pose: Any = np.array([*position, orientation]) if planar else (position, orientation)
     segments: list[Segment] = []
     pose = (position, orientation)
