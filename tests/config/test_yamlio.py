@@ -13,7 +13,6 @@ from ruamel.yaml import YAML
 
 from config_text import inline_includes
 from dexik.config.yamlio import (
-    Node,
     apply_overrides,
     dump_yaml,
     format_key_path,
@@ -342,14 +341,6 @@ def test_key_path_formatting_round_trips() -> None:
             parse_key_path(bad)
 
 
-def test_from_data_wraps_plain_python() -> None:
-    node = Node.from_data({"a": [1, 2.0, None]}, filename="<cli>")
-    assert node["a"][1].scalar == 2.0 and node["a"][1].line is None
-    assert str(node["a"].error("x")) == "<cli>: a: x"
-    with pytest.raises(ConfigError, match="type object"):
-        Node.from_data({"a": object()})
-
-
 def test_path_or_text_and_bytes(tmp_path: Path) -> None:
     path = tmp_path / "c.yaml"
     path.write_text("a: 1\n")
@@ -374,11 +365,12 @@ def test_overrides_replace_values_and_keep_the_input() -> None:
             "tasks[0].name='0.5'",
             "simulation.duration=[1, 2, {a: off}]",
             "defaults=null",
+            "tasks[-1].gain.lower=2",
         ],
     )
     data = new.to_python()
     assert data["simulation"] == {"dt": 1e-3, "duration": [1, 2, {"a": "off"}]}
-    assert data["tasks"][1]["gain"]["scale"] == 5
+    assert data["tasks"][1]["gain"] == {"scale": 5, "lower": 2}
     assert data["tasks"][0]["name"] == "0.5"
     assert data["defaults"] is None
     assert data["tasks"][0]["gain"] == {"scale": 1.0}  # the alias target is untouched
@@ -397,30 +389,23 @@ def test_overrides_replace_values_and_keep_the_input() -> None:
     assert new["tasks"][0]["gain"].location() == "x.yaml:8:11"
 
 
-def test_overrides_on_plain_data_return_plain_data() -> None:
-    data = {"a": {"b": [1, 2]}}
-    out = apply_overrides(data, ["a.b[-1]=3"])
-    assert out == {"a": {"b": [1, 3]}} and data == {"a": {"b": [1, 2]}}
-
-
 OVERRIDE_ERRORS = [
     (
         "simulation.dtt=0.1",
-        "--set simulation.dtt=0.1: unknown key 'dtt' in simulation (at x.yaml:2:3); "
+        "--set simulation.dtt=0.1: x.yaml:2:3: simulation: missing key 'dtt'; "
         "did you mean 'dt'? (valid keys: dt, duration)",
     ),
     (
         "simulaton.dt=0.1",
-        "--set simulaton.dt=0.1: unknown key 'simulaton' in the top level (at x.yaml:1:1); "
+        "--set simulaton.dt=0.1: x.yaml:1:1: missing key 'simulaton'; "
         "did you mean 'simulation'? (valid keys: simulation, defaults, tasks)",
     ),
     (
         "tasks[2].name=x",
-        "--set tasks[2].name=x: index [2] out of range in tasks (at x.yaml:7:3): 2 items "
-        "(valid indices: 0..1)",
+        "--set tasks[2].name=x: x.yaml:7:3: tasks: index 2 out of range for a list of 2 items",
     ),
-    ("tasks.name=x", "--set tasks.name=x: tasks (at x.yaml:7:3) is a list of 2 items"),
-    ("simulation.dt.x=1", "--set simulation.dt.x=1: cannot go into simulation.dt (at x.yaml:2:7)"),
+    ("tasks.name=x", "--set tasks.name=x: x.yaml:7:3: tasks: expected a mapping, got a list of 2"),
+    ("simulation.dt.x=1", "--set simulation.dt.x=1: x.yaml:2:7: simulation.dt: expected a mapping"),
     ("simulation.dt", "--set simulation.dt: expected KEY=VALUE"),
     ("simulation.dt=a: b", "must be a single YAML value or a flow collection"),
     ("simulation.dt=[1,", "YAML syntax error: expected the node content"),
@@ -446,6 +431,8 @@ def test_allow_new_creates_missing_keys() -> None:
     assert new.key_location("resolution") == ("--set resolution.backend=osqp", None, None)
     with pytest.raises(ConfigError, match="index"):
         apply_overrides(root, ["tasks[4]=1"], allow_new=True)
+    with pytest.raises(ConfigError, match="resolution: missing key 0"):  # not a list
+        apply_overrides(root, ["resolution[0]=1"], allow_new=True)
 
 
 # ------------------------------------------------------------------------------------------
@@ -514,6 +501,8 @@ def test_dumped_strings_read_back_as_strings_in_yaml_1_1_and_1_2(text: str) -> N
 def test_dump_accepts_nodes_and_tuples_and_refuses_objects() -> None:
     node = load_yaml("a: &x [1, 2]\nb: *x\n")
     assert dump_yaml(node) == "a: [1, 2]\nb: [1, 2]\n"  # no anchors in the output
+    shared = {"q": 1}
+    assert dump_yaml({"a": shared, "b": [shared]}) == "a:\n  q: 1\nb:\n  - q: 1\n"
     assert dump_yaml({"t": (np.float64(2.0), 3)}) == "t: [2.0, 3]\n"  # a float subclass
     for bad in (object(), np.array([0.5]), np.int64(3)):
         with pytest.raises(ConfigError, match="cannot use a value of type"):
@@ -634,11 +623,3 @@ def test_an_error_inside_an_included_file_is_located_there(tmp_path: Path) -> No
     assert "duplicate key 'a'" in str(error)
     _files(tmp_path, p="a: !!python/name:os.system\n")
     assert "python tags are never constructed" in str(include_error(main))
-
-
-def test_include_from_plain_data(tmp_path: Path) -> None:
-    part = tmp_path / "p.yaml"
-    part.write_text("b: {c: 2}\n")
-    node = resolve_includes(Node.from_data({"a": 1, "include": str(part)}, filename="<cli>"))
-    assert node.to_python() == {"a": 1, "b": {"c": 2}}
-    assert node["b"]["c"].location() == f"{part}:1:8"

@@ -67,7 +67,7 @@ def test_a_narrowed_range_warns_with_the_joint_and_why(
 
 def test_yaml_mimic_pinned_allow(tmp_path: Path) -> None:
     from dexik.config.build import build_urdf_hand
-    from dexik.config.yamlio import Node
+    from dexik.config.yamlio import dump_yaml, load_yaml
 
     path = _urdf(tmp_path, -1.0)
     data = {
@@ -79,9 +79,9 @@ def test_yaml_mimic_pinned_allow(tmp_path: Path) -> None:
         "package_path": None,
         "mimic_pinned": "allow",
     }
-    node = Node.from_data(data, filename=str(tmp_path / "c.yaml"))
+    node = load_yaml(dump_yaml(data), filename=str(tmp_path / "c.yaml"))
     hand = build_urdf_hand(data, node)
     assert isinstance(hand, MimicHand)
     data["mimic_pinned"] = "refuse"
     with pytest.raises(Exception, match="a single point"):
-        build_urdf_hand(data, Node.from_data(data, filename=str(tmp_path / "c.yaml")))
+        build_urdf_hand(data, load_yaml(dump_yaml(data), filename=str(tmp_path / "c.yaml")))

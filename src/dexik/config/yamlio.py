@@ -90,19 +90,19 @@ def _construct(node: ScalarNode) -> Any:
     return {_NULL: None, _BOOL: text.lower() == "true"}.get(tag, text)
 
 
-def _plain(data: Any, file: str, _stack: tuple[int, ...] = ()) -> Any:
+def _plain(data: Any, _stack: tuple[int, ...] = ()) -> Any:
     """Plain data of mappings, lists and tuples (shared values copied, recursive data refused)."""
     if isinstance(data, (Mapping, list, tuple)):
         if id(data) in _stack:
-            raise ConfigError("recursive data cannot be used as a configuration", path=file)
+            raise ConfigError("recursive data cannot be used as a configuration", path="<dump>")
         _stack = (*_stack, id(data))
         if not isinstance(data, Mapping):
-            return [_plain(v, file, _stack) for v in data]
-        return {_plain(k, file): _plain(v, file, _stack) for k, v in data.items()}
+            return [_plain(v, _stack) for v in data]
+        return {_plain(k): _plain(v, _stack) for k, v in data.items()}
     kind = next((t for t in (bool, int, float, str) if isinstance(data, t)), None)
     if data is not None and kind is None:
         message = f"cannot use a value of type {type(data).__name__} in a configuration (expected"
-        raise ConfigError(f"{message} null, bool, int, float, str, list or mapping)", path=file)
+        raise ConfigError(f"{message} null, bool, int, float, str, list or mapping)", path="<dump>")
     return data if kind is None else kind(data)  # IntEnum, str subclasses, ... as plain types
 
 
@@ -241,15 +241,6 @@ class Node:
         tag = _short_tag(value.tag) if explicit else None
         of_scalar = (value.tag == _NULL, value.style, tag, value.value) if scalar else _NO_SCALAR
         vars(self).update(zip(_DERIVED, (*_at(value.start_mark), *kinds, *of_scalar), strict=True))
-
-    @classmethod
-    def from_data(cls, data: Any, *, filename: str = "<data>") -> Node:
-        """Wrap plain Python data (no line numbers; errors name ``filename``)."""
-        if isinstance(data, Node):
-            return data
-        representer = _Representer()
-        representer.sort_base_mapping_type_on_output = False
-        return cls(_stamp(representer.represent_data(_plain(data, filename)), _no_line(filename)))
 
     @property
     def path(self) -> str:
@@ -599,51 +590,36 @@ def resolve_includes(node: Node, *, _chain: tuple[Path, ...] = ()) -> Node:
 def _set_path(
     node: Node, parts: tuple[KeyPart, ...], new: Any, origin: str, allow_new: bool
 ) -> Any:
-    """The graph node of ``node`` with ``parts`` (relative to it) replaced by ``new``."""
+    """The graph node of ``node`` with ``parts`` (relative to it) replaced by ``new``; a key or
+    index that is not there is an error naming ``origin`` and where it was looked for."""
     if not parts:
         return new
     part, out, mark = parts[0], copy.copy(node._value), _no_line(origin)
-    if node.is_sequence and type(part) is int and -len(node) <= part < len(node):
-        out.value = [*out.value]
-        out.value[part] = _set_path(node[part], parts[1:], new, origin, allow_new)
-    elif node.is_mapping and part in node:
-        pairs = node._entries()
-        pairs[part] = (pairs[part][0], _set_path(node[part], parts[1:], new, origin, allow_new))
-        out.value = list(pairs.values())
-    elif node.is_mapping and allow_new and all(isinstance(p, str) for p in parts):
-        for name in reversed(parts[1:]):  # a new key, in new mappings for the rest of the path
-            new = MappingNode(_MAP, [(ScalarNode(_STR, name, mark), new)], mark)
+    if allow_new and node.is_mapping and isinstance(part, str) and part not in node:
+        empty = Node(MappingNode(_MAP, [], mark), (*node.parts, part))  # for the rest of the path
+        new = _set_path(empty, parts[1:], new, origin, allow_new)
         out.value = [*out.value, (ScalarNode(_STR, part, mark), new)]
+        return out
+    try:
+        child = node[part]
+    except ConfigError as exc:  # e.g. "x.yaml:2:3: simulation: missing key 'dtt'; did you ..."
+        raise ConfigError(str(exc), path=origin) from None
+    new = _set_path(child, parts[1:], new, origin, allow_new)
+    if node.is_sequence:
+        out.value = [*out.value]
+        out.value[part] = new
     else:
-        raise ConfigError(_cannot_set(node, part), path=origin)
+        pairs = node._entries()
+        pairs[part] = (pairs[part][0], new)
+        out.value = list(pairs.values())
     return out
 
 
-def _cannot_set(node: Node, part: KeyPart) -> str:
-    """Why the key or index ``part`` of ``node`` cannot be set, with what can."""
-    here = (node.path or "the top level") + (f" (at {node.location()})" if node.line else "")
-    if node.is_mapping:
-        what = f"index [{part}]" if isinstance(part, int) else f"key {part!r}"
-        return f"unknown {what} in {here}{_suggest(part, list(node))}"
-    if not node.is_sequence:
-        single = f"it is a single value ({node.describe()}), not a mapping or a list"
-        return f"cannot go into {here}: {single}"
-    n = len(node)
-    if type(part) is not int:
-        index = format_key_path((*node.parts, 0))
-        return f"{here} is a list of {n} items: use an index such as {index}, not the key {part!r}"
-    valid = f"valid indices: 0..{n - 1}" if n else "the list is empty"
-    return f"index [{part}] out of range in {here}: {n} items ({valid})"
-
-
-def apply_overrides(node_or_data: Any, overrides: Iterable[str], *, allow_new: bool = False) -> Any:
-    """The configuration with ``--set KEY=VALUE`` overrides: ``KEY`` a key path (``a[1].b``,
-    ``a["odd.key"]``), ``VALUE`` one YAML scalar or flow collection that replaces the subtree.
-    Unknown keys and indices are errors naming the valid ones (``allow_new`` creates missing keys).
-    A :class:`Node` gives a new one whose new values are located at ``--set KEY=VALUE``; plain data
-    gives plain data."""
-    as_node = isinstance(node_or_data, Node)
-    root = node_or_data if as_node else Node.from_data(node_or_data)
+def apply_overrides(root: Node, overrides: Iterable[str], *, allow_new: bool = False) -> Node:
+    """The document with ``--set KEY=VALUE`` overrides: ``KEY`` a key path (``a[1].b``,
+    ``a["odd.key"]``), ``VALUE`` one YAML scalar or flow collection that replaces the subtree,
+    located at ``--set KEY=VALUE``. Unknown keys and indices are errors naming the valid ones
+    (``allow_new`` creates missing keys)."""
     for item in [overrides] if isinstance(overrides, str) else overrides:
         origin = f"--set {item}"
         key_text, sep, value_text = item.partition("=")
@@ -663,14 +639,12 @@ def apply_overrides(node_or_data: Any, overrides: Iterable[str], *, allow_new: b
         new = _stamp(value._value, _no_line(origin))
         root = Node(_set_path(root, parts, new, origin, allow_new), root.parts)
         logger.debug("override %s applied", item)
-    return root if as_node else root.to_python()
+    return root
 
 
 class _Representer(SafeRepresenter):
-    """Plain data only, keys in order, block mappings, flow lists of scalars, no anchors."""
-
-    def ignore_aliases(self, data: Any) -> bool:
-        return True
+    """Plain data only (from :func:`_plain`: no shared values, so no anchors), keys in order,
+    block mappings, flow lists of scalars."""
 
     def represent_plain_str(self, data: str) -> Any:  # quoted if a YAML 1.1 reader misreads it
         style = "'" if _NOT_STR_IN_YAML11.match(data) else None
@@ -698,7 +672,7 @@ def dump_yaml(data: Any, *, sort_keys: bool = False) -> str:
     """Plain data (or a :class:`Node`) as YAML text that a YAML 1.2 or 1.1 reader reads back to
     equal data: keys in order (or sorted), block mappings, flow lists of numbers, ambiguous strings
     quoted (``'off'``, ``'1e-6'``), floats with a decimal point (``1.0e-06``, ``.nan``)."""
-    plain = _plain(data.to_python() if isinstance(data, Node) else data, "<dump>")
+    plain = _plain(data.to_python() if isinstance(data, Node) else data)
     yaml = YAML(typ="safe", pure=True)
     yaml.Representer, yaml.Resolver = _Representer, _Resolver
     yaml.representer.sort_base_mapping_type_on_output = sort_keys
