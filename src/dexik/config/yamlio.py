@@ -15,7 +15,6 @@ from __future__ import annotations
 import copy
 import difflib
 import io
-import logging
 import math
 import os
 import re
@@ -37,8 +36,6 @@ from ruamel.yaml.tag import Tag
 
 from dexik.exceptions import ConfigError
 
-logger = logging.getLogger(__name__)
-
 MAX_BYTES = 2 * 1024 * 1024  # default limit on the size of a YAML file or text (2 MiB)
 MAX_NODES = 200_000  # default limit on the number of nodes after alias expansion
 MAX_DEPTH = 100  # default limit on the nesting depth of collections (after alias expansion)
@@ -59,8 +56,7 @@ _CORE_SCHEMA = {  # the YAML 1.2 core schema (YAML 1.2.2, section 10.3.2), in th
     "merge": r"<<",
 }
 _RE_CORE = {_CORE + name: re.compile(f"(?:{rx})\\Z") for name, rx in _CORE_SCHEMA.items()}
-_RE_PLAIN = re.compile("|".join(f"(?P<{name}>{rx})\\Z" for name, rx in _CORE_SCHEMA.items()))
-_TAGS = {name: Tag(suffix=_CORE + name) for name in ("str", *_CORE_SCHEMA)}  # shared, read-only
+_TAGS = {tag: Tag(suffix=tag) for tag in (_STR, *_RE_CORE)}  # shared, read-only
 _NOT_STR_IN_YAML11 = re.compile(  # booleans, '=', number-like: sexagesimal, dates, versions, ...
     r"(?:y|Y|yes|Yes|YES|n|N|no|No|NO|on|On|ON|off|Off|OFF|=|[-+.]?[0-9].*"
     r"|[-+]?\.(inf|Inf|INF|nan|NaN|NAN))\Z"
@@ -76,8 +72,7 @@ class _Resolver(VersionedResolver):
     def resolve(self, kind: Any, value: Any, implicit: Any) -> Any:
         if kind is not ScalarNode or not implicit[0]:
             return super().resolve(kind, value, implicit)
-        match = _RE_PLAIN.match(value)
-        return _TAGS[str(match.lastgroup) if match else "str"]
+        return _TAGS[next((tag for tag, rx in _RE_CORE.items() if rx.match(value)), _STR)]
 
 
 def _construct(node: ScalarNode) -> Any:
@@ -125,21 +120,18 @@ _PATH_TOKEN = re.compile(  # a key (first, or after a '.'), [index], ["double"] 
     r"""|"(?P<dq>(?:[^"\\]|\\.)*)"|'(?P<sq>[^']*)')\s*\]"""
 )
 _PATH_VALUE: dict[str, Any] = {"index": int, "dq": lambda text: re.sub(r"\\(.)", r"\1", text)}
+_PATH_HELP = "expected keys separated by '.', indices as [N], odd keys as [\"...\"]"
 
 
 def parse_key_path(text: str, *, origin: str | None = None) -> tuple[KeyPart, ...]:
     """Parse ``tasks[2].gain.scale`` (or ``a["x.y"]``) into ``("tasks", 2, "gain", "scale")``."""
     parts: list[KeyPart] = []
     text, pos = text.strip(), 0
-    if not text:
-        raise ConfigError("empty key path (expected e.g. simulation.dt)", path=origin)
-    while pos < len(text):
+    while pos < len(text) or not parts:  # at least one part
         match = _PATH_TOKEN.match(text, pos)
         if match is None:
-            message = f"malformed key path {text!r} at character {pos + 1} (expected keys separated"
-            raise ConfigError(
-                f"{message} by '.', indices as [N], odd keys as [\"...\"])", path=origin
-            )
+            message = f"malformed key path {text!r} at character {pos + 1} ({_PATH_HELP})"
+            raise ConfigError(message, path=origin)
         kind, pos = str(match.lastgroup), match.end()
         parts.append(_PATH_VALUE.get(kind, str)(match[kind]))
     return tuple(parts)
@@ -164,21 +156,6 @@ def did_you_mean(word: str, names: Sequence[str]) -> str | None:
     if not close:
         close = [n for n in names if n.lower() == word.lower()][:1]
     return ("did you mean " + " or ".join(repr(c) for c in close) + "?") if close else None
-
-
-def _suggest(key: Any, valid: Sequence[Any], *, limit: int = 20) -> str:
-    """``"; did you mean 'dt'? (valid keys: dt, duration)"`` for an unknown key."""
-    names = [str(v) for v in valid]
-    if not names:
-        return " (the mapping is empty)"
-    close = did_you_mean(str(key), names)
-    shown = ", ".join(names[:limit]) + (", ..." if len(names) > limit else "")
-    return (f"; {close}" if close else "") + f" (valid keys: {shown})"
-
-
-def _no_line(name: str) -> Any:
-    """The start mark of a value without source text (plain data, ``--set`` values)."""
-    return StreamMark(name, 0, None, None)  # type: ignore[arg-type]
 
 
 def _stamp(node: Any, mark: Any) -> Any:
@@ -294,7 +271,11 @@ class Node:
             return Node(self._value.value[key], (*self.parts, key % n))
         entries = self._entries()
         if key not in entries:
-            raise self.error(f"missing key {key!r}{_suggest(key, list(entries))}")
+            names = [str(k) for k in entries]
+            close = did_you_mean(str(key), names)
+            shown = ", ".join(names[:20]) + (", ..." if len(names) > 20 else "")
+            valid = f" (valid keys: {shown})" if names else " (the mapping is empty)"
+            raise self.error(f"missing key {key!r}{f'; {close}' if close else ''}{valid}")
         return Node(entries[key][1], (*self.parts, key))
 
     def __contains__(self, key: object) -> bool:
@@ -352,10 +333,10 @@ class _Composer(Composer):
             parts.append(key)
         text = format_key_path((*parts, *extra))
         if len(text) > 120:  # keep both ends, cut between parts: a.b[0][0]...[0][0]
-            head, tail = text[:50], text[-50:]
-            head = head[: max(head.rfind("["), head.rfind("."), 1)]
-            tail = tail[min((i for i in (tail.find("["), tail.find(".")) if i >= 0), default=0) :]
-            text = head + "..." + tail
+            cuts = [match.start() for match in re.finditer(r"[.\[]", text)]
+            head = max([1, *(i for i in cuts if i < 50)])
+            tail = min((i for i in cuts if i >= len(text) - 50), default=len(text) - 50)
+            text = text[:head] + "..." + text[tail:]
         return text or None
 
     def fail(self, message: str, mark: Any, extra: tuple[KeyPart, ...] = ()) -> ConfigError:
@@ -389,22 +370,18 @@ class _Composer(Composer):
         kind = {SequenceStartEvent: "sequence", MappingStartEvent: "mapping"}.get(type(event))
         self._check_tag(event, kind or "scalar")
         self._count(1, event.start_mark)
-        if not kind:
-            node = super().compose_node(parent, index)
-            if event.tag == "!":  # the non-specific tag: a string (YAML 1.2, section 6.9.1)
-                node.ctag = _TAGS["str"]
-            self.sizes[id(node)] = (1, 0)
-            return node
-        if len(self.frames) >= self.max_depth:
+        if kind and len(self.frames) >= self.max_depth:
             message = f"collections nested deeper than the limit of {self.max_depth} levels"
             raise self.fail(message, event.start_mark)
-        self.frames.append([kind == "sequence", 0])
+        self.frames.append([kind == "sequence", 0])  # a scalar's frame is never read
         node = super().compose_node(parent, index)
         self.frames.pop()
-        children = node.value if kind == "sequence" else [v for _, v in node.value]
+        children = [v for _, v in node.value] if kind == "mapping" else node.value if kind else []
         sizes = [self.sizes[id(c)] for c in children]
-        depth = 1 + max((d for _, d in sizes), default=0)
+        depth = 1 + max((d for _, d in sizes), default=0) if kind else 0
         self.sizes[id(node)] = (1 + sum(n for n, _ in sizes), depth)
+        if event.tag == "!" and not kind:  # the non-specific tag: a string (YAML 1.2, 6.9.1)
+            node.ctag = _TAGS[_STR]
         if kind == "mapping":
             self._check_mapping(node)
         return node
@@ -467,12 +444,6 @@ class _Composer(Composer):
         raise self.fail(f"tag {short} is not allowed: {why}; {_ALLOWED}", event.start_mark)
 
 
-def _line_column(before: str) -> dict[str, Any]:
-    """The 1-based ``line`` and ``column`` of the character after the text ``before``."""
-    lines = before.split("\n")
-    return {"line": len(lines), "column": len(lines[-1]) + 1}
-
-
 _SYNTAX_HINTS = {
     "'\\t'": " (YAML does not allow tabs for indentation: indent with spaces)",
     "mapping values are not allowed": " (a key indented deeper than the keys above it, or a "
@@ -491,9 +462,10 @@ def _parse(text: str, name: str, max_nodes: int, max_depth: int) -> Node:
     except YAMLError as exc:
         if not (isinstance(exc, MarkedYAMLError) and exc.problem_mark is not None):
             # ruamel's own first line, e.g. "unacceptable character #x0007: special characters..."
-            at = _line_column(text[: exc.position]) if isinstance(exc, ReaderError) else {}
-            first = (str(exc).strip().splitlines() or [repr(exc)])[0]
-            raise ConfigError(f"YAML syntax error: {first}", path=name, **at) from None
+            before = text[: exc.position].split("\n") if isinstance(exc, ReaderError) else []
+            line, column = (len(before), len(before[-1]) + 1) if before else (None, None)
+            reason = "YAML syntax error: " + (str(exc).strip().splitlines() or [repr(exc)])[0]
+            raise ConfigError(reason, path=name, line=line, column=column) from None
         reason, key = str(exc.problem), yaml.composer.path(syntax=True)
         if reason == "but found another document":  # ruamel's composer reads one document
             reason = "expected a single YAML document, found a second one "
@@ -546,8 +518,8 @@ def load_yaml(
         text = data.decode("utf-8-sig")
     except UnicodeDecodeError as exc:
         message = f"the file is not valid UTF-8 (byte 0x{data[exc.start]:02x})"
-        before = data[: exc.start].decode("utf-8-sig", errors="replace")
-        raise ConfigError(message, path=name, **_line_column(before)) from exc
+        before = data[: exc.start].decode("utf-8-sig", errors="replace").split("\n")
+        raise ConfigError(message, path=name, line=len(before), column=len(before[-1]) + 1) from exc
     return _parse(text, name, max_nodes, max_depth)
 
 
@@ -587,24 +559,22 @@ def resolve_includes(node: Node, *, _chain: tuple[Path, ...] = ()) -> Node:
     return Node(merged)
 
 
-def _set_path(
-    node: Node, parts: tuple[KeyPart, ...], new: Any, origin: str, allow_new: bool
-) -> Any:
-    """The graph node of ``node`` with ``parts`` (relative to it) replaced by ``new``; a key or
-    index that is not there is an error naming ``origin`` and where it was looked for."""
+def _set_path(node: Node, parts: tuple[KeyPart, ...], new: Any, mark: Any, allow_new: bool) -> Any:
+    """The graph node of ``node`` with ``parts`` (relative to it) replaced by ``new``; new keys are
+    located at ``mark``, and a key or index that is not there is an error naming it as the file."""
     if not parts:
         return new
-    part, out, mark = parts[0], copy.copy(node._value), _no_line(origin)
+    part, out = parts[0], copy.copy(node._value)
     if allow_new and node.is_mapping and isinstance(part, str) and part not in node:
         empty = Node(MappingNode(_MAP, [], mark), (*node.parts, part))  # for the rest of the path
-        new = _set_path(empty, parts[1:], new, origin, allow_new)
+        new = _set_path(empty, parts[1:], new, mark, allow_new)
         out.value = [*out.value, (ScalarNode(_STR, part, mark), new)]
         return out
     try:
         child = node[part]
     except ConfigError as exc:  # e.g. "x.yaml:2:3: simulation: missing key 'dtt'; did you ..."
-        raise ConfigError(str(exc), path=origin) from None
-    new = _set_path(child, parts[1:], new, origin, allow_new)
+        raise ConfigError(str(exc), path=mark.name) from None
+    new = _set_path(child, parts[1:], new, mark, allow_new)
     if node.is_sequence:
         out.value = [*out.value]
         out.value[part] = new
@@ -636,15 +606,14 @@ def apply_overrides(root: Node, overrides: Iterable[str], *, allow_new: bool = F
             message = f"the value {value_text.strip()!r} must be a single YAML value or a flow "
             message += "collection ([a, b] or {k: v}); quote it to pass a string"
             raise ConfigError(message, path=origin)
-        new = _stamp(value._value, _no_line(origin))
-        root = Node(_set_path(root, parts, new, origin, allow_new), root.parts)
-        logger.debug("override %s applied", item)
+        mark = StreamMark(origin, 0, None, None)  # type: ignore[arg-type]  # no line: not a file
+        root = Node(_set_path(root, parts, _stamp(value._value, mark), mark, allow_new), root.parts)
     return root
 
 
 class _Representer(SafeRepresenter):
     """Plain data only (from :func:`_plain`: no shared values, so no anchors), keys in order,
-    block mappings, flow lists of scalars."""
+    block mappings (lists are flow lists if all their items are plain scalars)."""
 
     def represent_plain_str(self, data: str) -> Any:  # quoted if a YAML 1.1 reader misreads it
         style = "'" if _NOT_STR_IN_YAML11.match(data) else None
@@ -657,26 +626,21 @@ class _Representer(SafeRepresenter):
             node.value = node.value.replace("e", ".0e", 1)
         return node
 
-    def represent_plain_list(self, data: list[Any]) -> Any:
-        flat = all(v is None or isinstance(v, (bool, int, float)) for v in data)
-        return self.represent_sequence(_SEQ, data, flow_style=bool(data) and flat)
-
 
 _Representer.add_representer(str, _Representer.represent_plain_str)
 _Representer.add_representer(float, _Representer.represent_plain_float)
-_Representer.add_representer(list, _Representer.represent_plain_list)
 _Representer.add_representer(dict, lambda r, d: r.represent_mapping(_MAP, d, flow_style=False))
 
 
 def dump_yaml(data: Any, *, sort_keys: bool = False) -> str:
     """Plain data (or a :class:`Node`) as YAML text that a YAML 1.2 or 1.1 reader reads back to
-    equal data: keys in order (or sorted), block mappings, flow lists of numbers, ambiguous strings
+    equal data: keys in order (or sorted), block mappings, flow lists of scalars, ambiguous strings
     quoted (``'off'``, ``'1e-6'``), floats with a decimal point (``1.0e-06``, ``.nan``)."""
     plain = _plain(data.to_python() if isinstance(data, Node) else data)
     yaml = YAML(typ="safe", pure=True)
     yaml.Representer, yaml.Resolver = _Representer, _Resolver
     yaml.representer.sort_base_mapping_type_on_output = sort_keys
-    yaml.default_flow_style, yaml.allow_unicode, yaml.width = False, True, 4096
+    yaml.default_flow_style, yaml.allow_unicode, yaml.width = None, True, 4096
     yaml.indent(mapping=2, sequence=4, offset=2)
     stream = io.StringIO()
     yaml.dump(plain, stream)
