@@ -177,14 +177,6 @@ def _pairs(node: MappingNode) -> dict[Any, tuple[ScalarNode, Any]]:
     return {_construct(key): (key, value) for key, value in node.value}
 
 
-def _python(node: Any) -> Any:
-    if isinstance(node, MappingNode):
-        return {k: _python(v) for k, (_, v) in _pairs(node).items()}
-    if isinstance(node, SequenceNode):
-        return [_python(v) for v in node.value]
-    return _construct(node)
-
-
 def _short_tag(tag: str) -> str:
     """``tag:yaml.org,2002:python/object`` -> ``!!python/object``."""
     return "!!" + tag[len(_CORE) :] if tag.startswith(_CORE) else tag
@@ -288,16 +280,16 @@ class Node:
 
     def __iter__(self) -> Iterator[Any]:
         """Keys of a mapping, item nodes of a sequence (a scalar: an error, from ``len``)."""
-        return iter(
-            list(self._entries()) if self.is_mapping else map(self.__getitem__, range(len(self)))
-        )
+        return iter(self._entries()) if self.is_mapping else map(self.__getitem__, range(len(self)))
 
     def items(self) -> list[tuple[Any, Node]]:
         return [(k, Node(v, (*self.parts, k))) for k, (_, v) in self._entries().items()]
 
     def to_python(self) -> Any:
         """Plain data: ``dict`` / ``list`` / scalars; aliases become independent copies."""
-        return _python(self._value)
+        if self.is_mapping:
+            return {key: value.to_python() for key, value in self.items()}
+        return [item.to_python() for item in self] if self.is_sequence else self.scalar
 
     def describe(self) -> str:
         """A short description of the value, for messages: ``a mapping``, ``-3``, ``'off'``."""
@@ -358,15 +350,12 @@ class _Composer(Composer):
         if parent is not None:  # the key or item being read in the enclosing collection
             self.frames[-1][1] = _construct(index) if isinstance(index, ScalarNode) else index
         event = self.parser.peek_event()
-        if isinstance(event, AliasEvent):
-            node = self._alias(self.parser.get_event().anchor, event.start_mark)
-        else:
-            node = self._compose(parent, index, event)
+        node = self._alias(event) if isinstance(event, AliasEvent) else self._compose(event)
         if parent is not None:
             self.frames[-1][1] = index + 1 if isinstance(parent, SequenceNode) else None
         return node
 
-    def _compose(self, parent: Any, index: Any, event: Any) -> Any:
+    def _compose(self, event: Any) -> Any:
         kind = {SequenceStartEvent: "sequence", MappingStartEvent: "mapping"}.get(type(event))
         self._check_tag(event, kind or "scalar")
         self._count(1, event.start_mark)
@@ -374,7 +363,7 @@ class _Composer(Composer):
             message = f"collections nested deeper than the limit of {self.max_depth} levels"
             raise self.fail(message, event.start_mark)
         self.frames.append([kind == "sequence", 0])  # a scalar's frame is never read
-        node = super().compose_node(parent, index)
+        node = super().compose_node(None, None)  # ruamel's path resolvers (unused) need no index
         self.frames.pop()
         children = [v for _, v in node.value] if kind == "mapping" else node.value if kind else []
         sizes = [self.sizes[id(c)] for c in children]
@@ -410,7 +399,8 @@ class _Composer(Composer):
             message = f"the document has more than {self.max_nodes} nodes after alias expansion"
             raise self.fail(f"{message}{what} (alias bomb?); simplify it or raise max_nodes", mark)
 
-    def _alias(self, name: str, mark: Any) -> Any:
+    def _alias(self, event: Any) -> Any:
+        name, mark = self.parser.get_event().anchor, event.start_mark
         target = self.anchors.get(name)
         if target is None:
             raise self.fail(f"undefined alias *{name} (no anchor &{name} before it)", mark)
@@ -449,36 +439,6 @@ _SYNTAX_HINTS = {
     "mapping values are not allowed": " (a key indented deeper than the keys above it, or a "
     "': ' inside a plain value: fix the indentation or quote the value)",
 }
-
-
-def _parse(text: str, name: str, max_nodes: int, max_depth: int) -> Node:
-    yaml = YAML(typ="safe", pure=True)
-    yaml.Resolver, yaml.Composer = _Resolver, _Composer
-    yaml.dexik_limits = (max_nodes, max_depth)  # type: ignore[attr-defined]
-    stream = io.StringIO(text)
-    stream.name = name  # the file every start mark names
-    try:
-        root = yaml.compose(stream)
-    except YAMLError as exc:
-        if not (isinstance(exc, MarkedYAMLError) and exc.problem_mark is not None):
-            # ruamel's own first line, e.g. "unacceptable character #x0007: special characters..."
-            before = text[: exc.position].split("\n") if isinstance(exc, ReaderError) else []
-            line, column = (len(before), len(before[-1]) + 1) if before else (None, None)
-            reason = "YAML syntax error: " + (str(exc).strip().splitlines() or [repr(exc)])[0]
-            raise ConfigError(reason, path=name, line=line, column=column) from None
-        reason, key = str(exc.problem), yaml.composer.path(syntax=True)
-        if reason == "but found another document":  # ruamel's composer reads one document
-            reason = "expected a single YAML document, found a second one "
-            reason, key = reason + "(remove the '---' separator or split the file)", None
-        else:
-            reason += "".join(hint for cue, hint in _SYNTAX_HINTS.items() if cue in reason)
-            at = exc.context_mark
-            where = f" started at line {at.line + 1}, column {at.column + 1}" if at else ""
-            reason += f" ({exc.context}{where})" if exc.context else ""
-            reason = "YAML syntax error: " + reason.replace("\n", " ")
-        _, line, column = _at(exc.problem_mark)
-        raise ConfigError(reason, path=name, line=line, column=column, key=key) from None
-    return Node(ScalarNode(_NULL, "", StreamMark(name, 0, 0, 0)) if root is None else root)
 
 
 def load_yaml(
@@ -520,7 +480,33 @@ def load_yaml(
         message = f"the file is not valid UTF-8 (byte 0x{data[exc.start]:02x})"
         before = data[: exc.start].decode("utf-8-sig", errors="replace").split("\n")
         raise ConfigError(message, path=name, line=len(before), column=len(before[-1]) + 1) from exc
-    return _parse(text, name, max_nodes, max_depth)
+    yaml = YAML(typ="safe", pure=True)
+    yaml.Resolver, yaml.Composer = _Resolver, _Composer
+    yaml.dexik_limits = (max_nodes, max_depth)  # type: ignore[attr-defined]
+    stream = io.StringIO(text)
+    stream.name = name  # the file every start mark names
+    try:
+        root = yaml.compose(stream)
+    except YAMLError as exc:
+        if not (isinstance(exc, MarkedYAMLError) and exc.problem_mark is not None):
+            # ruamel's own first line, e.g. "unacceptable character #x0007: special characters..."
+            before = text[: exc.position].split("\n") if isinstance(exc, ReaderError) else []
+            line, column = (len(before), len(before[-1]) + 1) if before else (None, None)
+            reason = "YAML syntax error: " + (str(exc).strip().splitlines() or [repr(exc)])[0]
+            raise ConfigError(reason, path=name, line=line, column=column) from None
+        reason, key = str(exc.problem), yaml.composer.path(syntax=True)
+        if reason == "but found another document":  # ruamel's composer reads one document
+            reason = "expected a single YAML document, found a second one "
+            reason, key = reason + "(remove the '---' separator or split the file)", None
+        else:
+            reason += "".join(hint for cue, hint in _SYNTAX_HINTS.items() if cue in reason)
+            at = exc.context_mark
+            where = f" started at line {at.line + 1}, column {at.column + 1}" if at else ""
+            reason += f" ({exc.context}{where})" if exc.context else ""
+            reason = "YAML syntax error: " + reason.replace("\n", " ")
+        _, line, column = _at(exc.problem_mark)
+        raise ConfigError(reason, path=name, line=line, column=column, key=key) from None
+    return Node(ScalarNode(_NULL, "", StreamMark(name, 0, 0, 0)) if root is None else root)
 
 
 def resolve_includes(node: Node, *, _chain: tuple[Path, ...] = ()) -> Node:
@@ -532,8 +518,7 @@ def resolve_includes(node: Node, *, _chain: tuple[Path, ...] = ()) -> Node:
     value, source = node[INCLUDE], Path(node.file)
     if not (value.is_scalar and isinstance(value.scalar, str) and value.scalar.strip()):
         raise value.error(f"expected a file name (relative to this file), got {value.describe()}")
-    path = Path(value.scalar).expanduser()
-    path = path if path.is_absolute() or not source.is_file() else source.parent / path
+    path = (source.parent if source.is_file() else Path()) / Path(value.scalar).expanduser()
     chain = _chain or (source.resolve(),)
     if path.resolve() in chain:
         names = " -> ".join(str(p) for p in (*chain, path))
@@ -598,7 +583,7 @@ def apply_overrides(root: Node, overrides: Iterable[str], *, allow_new: bool = F
             raise ConfigError(message, path=origin)
         parts = parse_key_path(key_text, origin=origin)
         try:
-            value = _parse(value_text, origin, MAX_NODES, MAX_DEPTH)
+            value = load_yaml(value_text.encode("utf-8", "surrogatepass"), filename=origin)
         except ConfigError as exc:
             where = f" at character {exc.column} of the value" if exc.column is not None else ""
             raise ConfigError(f"{exc.reason}{where}", path=origin) from None
