@@ -1,5 +1,4 @@
-"""Safe YAML 1.2 loading on ruamel.yaml: exact locations, limits, includes, ``--set`` overrides
-and dumping.
+"""Safe YAML 1.2 loading on ruamel.yaml: exact locations, limits, includes, --set overrides, dumping.
 
 ruamel.yaml composes one document into its representation graph (nodes with tag, style and a
 start mark: file, line, column); nothing is constructed, and :class:`Node` is a read-only located
@@ -56,7 +55,6 @@ _CORE_SCHEMA = {  # the YAML 1.2 core schema (YAML 1.2.2, section 10.3.2), in th
     "merge": r"<<",
 }
 _RE_CORE = {_CORE + name: re.compile(f"(?:{rx})\\Z") for name, rx in _CORE_SCHEMA.items()}
-_TAGS = {tag: Tag(suffix=tag) for tag in (_STR, *_RE_CORE)}  # shared, read-only
 _NOT_STR_IN_YAML11 = re.compile(  # booleans, '=', number-like: sexagesimal, dates, versions, ...
     r"(?:y|Y|yes|Yes|YES|n|N|no|No|NO|on|On|ON|off|Off|OFF|=|[-+.]?[0-9].*"
     r"|[-+]?\.(inf|Inf|INF|nan|NaN|NAN))\Z"
@@ -72,7 +70,7 @@ class _Resolver(VersionedResolver):
     def resolve(self, kind: Any, value: Any, implicit: Any) -> Any:
         if kind is not ScalarNode or not implicit[0]:
             return super().resolve(kind, value, implicit)
-        return _TAGS[next((tag for tag, rx in _RE_CORE.items() if rx.match(value)), _STR)]
+        return Tag(suffix=next((tag for tag, rx in _RE_CORE.items() if rx.match(value)), _STR))
 
 
 def _construct(node: ScalarNode) -> Any:
@@ -172,11 +170,6 @@ def _at(mark: Any) -> tuple[str, int | None, int | None]:
     return mark.name, *((None, None) if mark.line is None else (mark.line + 1, mark.column + 1))
 
 
-def _pairs(node: MappingNode) -> dict[Any, tuple[ScalarNode, Any]]:
-    """``(key node, value node)`` by key (merges are flattened: the mapping's own keys win)."""
-    return {_construct(key): (key, value) for key, value in node.value}
-
-
 def _short_tag(tag: str) -> str:
     """``tag:yaml.org,2002:python/object`` -> ``!!python/object``."""
     return "!!" + tag[len(_CORE) :] if tag.startswith(_CORE) else tag
@@ -251,9 +244,10 @@ class Node:
         return _construct(self._value)
 
     def _entries(self) -> dict[Any, tuple[ScalarNode, Any]]:
+        """``(key node, value node)`` by key (merges are flattened: the mapping's own keys win)."""
         if not self.is_mapping:
             raise self.error(f"expected a mapping, got {self.describe()}")
-        return _pairs(self._value)
+        return {_construct(key): (key, value) for key, value in self._value.value}
 
     def __getitem__(self, key: KeyPart) -> Node:
         if self.is_sequence and isinstance(key, int) and not isinstance(key, bool):
@@ -271,12 +265,12 @@ class Node:
         return Node(entries[key][1], (*self.parts, key))
 
     def __contains__(self, key: object) -> bool:
-        return self.is_mapping and key in _pairs(self._value)
+        return self.is_mapping and key in self._entries()
 
     def __len__(self) -> int:
         if self.is_scalar:
             raise self.error(f"expected a mapping or a list, got {self.describe()}")
-        return len(_pairs(self._value) if self.is_mapping else self._value.value)
+        return len(self._entries() if self.is_mapping else self._value.value)
 
     def __iter__(self) -> Iterator[Any]:
         """Keys of a mapping, item nodes of a sequence (a scalar: an error, from ``len``)."""
@@ -370,7 +364,7 @@ class _Composer(Composer):
         depth = 1 + max((d for _, d in sizes), default=0) if kind else 0
         self.sizes[id(node)] = (1 + sum(n for n, _ in sizes), depth)
         if event.tag == "!" and not kind:  # the non-specific tag: a string (YAML 1.2, 6.9.1)
-            node.ctag = _TAGS[_STR]
+            node.ctag = Tag(suffix=_STR)
         if kind == "mapping":
             self._check_mapping(node)
         return node
