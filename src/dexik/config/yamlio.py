@@ -539,8 +539,8 @@ def resolve_includes(node: Node, *, _chain: tuple[Path, ...] = ()) -> Node:
 
 
 def _set_path(node: Node, parts: tuple[KeyPart, ...], new: Any, mark: Any, allow_new: bool) -> Any:
-    """The graph node of ``node`` with ``parts`` (relative to it) replaced by ``new``; new keys are
-    located at ``mark``, and a key or index that is not there is an error naming it as the file."""
+    """The graph node of ``node`` with ``parts`` (relative to it) replaced by ``new``: new keys are
+    located at ``mark``; a missing key or index is an error at ``mark.name`` (the override)."""
     if not parts:
         return new
     part, out = parts[0], copy.copy(node._value)
