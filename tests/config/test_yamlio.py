@@ -411,6 +411,7 @@ OVERRIDE_ERRORS = [
     ("simulation.dt=[1,", "YAML syntax error: expected the node content"),
     ("simulation.dt=!!python/name:os.system", "tag !!python/name:os.system is not allowed"),
     ("simulation.dt=1\n---\n2", "expected a single YAML document"),
+    ("simulation.dt=x\udcffy", "not valid UTF-8 (byte 0xed) at character 2 of the value"),
 ]
 
 

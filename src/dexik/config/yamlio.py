@@ -471,7 +471,7 @@ def load_yaml(
     try:
         text = data.decode("utf-8-sig")
     except UnicodeDecodeError as exc:
-        message = f"the file is not valid UTF-8 (byte 0x{data[exc.start]:02x})"
+        message = f"not valid UTF-8 (byte 0x{data[exc.start]:02x})"  # of the file or the text
         before = data[: exc.start].decode("utf-8-sig", errors="replace").split("\n")
         raise ConfigError(message, path=name, line=len(before), column=len(before[-1]) + 1) from exc
     yaml = YAML(typ="safe", pure=True)
