@@ -1,5 +1,4 @@
-"""Safe YAML 1.2 loading on ruamel.yaml: exact locations, limits, includes, ``--set`` overrides
-and dumping.
+"""Safe YAML 1.2 loading on ruamel.yaml: exact locations, limits, includes, --set overrides, dumping.
 
 ruamel.yaml composes one document into its representation graph (nodes with tag, style and a
 start mark: file, line, column); nothing is constructed, and :class:`Node` is a read-only located
@@ -15,7 +14,6 @@ from __future__ import annotations
 import copy
 import difflib
 import io
-import logging
 import math
 import os
 import re
@@ -37,8 +35,6 @@ from ruamel.yaml.tag import Tag
 
 from dexik.exceptions import ConfigError
 
-logger = logging.getLogger(__name__)
-
 MAX_BYTES = 2 * 1024 * 1024  # default limit on the size of a YAML file or text (2 MiB)
 MAX_NODES = 200_000  # default limit on the number of nodes after alias expansion
 MAX_DEPTH = 100  # default limit on the nesting depth of collections (after alias expansion)
@@ -59,8 +55,6 @@ _CORE_SCHEMA = {  # the YAML 1.2 core schema (YAML 1.2.2, section 10.3.2), in th
     "merge": r"<<",
 }
 _RE_CORE = {_CORE + name: re.compile(f"(?:{rx})\\Z") for name, rx in _CORE_SCHEMA.items()}
-_RE_PLAIN = re.compile("|".join(f"(?P<{name}>{rx})\\Z" for name, rx in _CORE_SCHEMA.items()))
-_TAGS = {name: Tag(suffix=_CORE + name) for name in ("str", *_CORE_SCHEMA)}  # shared, read-only
 _NOT_STR_IN_YAML11 = re.compile(  # booleans, '=', number-like: sexagesimal, dates, versions, ...
     r"(?:y|Y|yes|Yes|YES|n|N|no|No|NO|on|On|ON|off|Off|OFF|=|[-+.]?[0-9].*"
     r"|[-+]?\.(inf|Inf|INF|nan|NaN|NAN))\Z"
@@ -76,8 +70,7 @@ class _Resolver(VersionedResolver):
     def resolve(self, kind: Any, value: Any, implicit: Any) -> Any:
         if kind is not ScalarNode or not implicit[0]:
             return super().resolve(kind, value, implicit)
-        match = _RE_PLAIN.match(value)
-        return _TAGS[str(match.lastgroup) if match else "str"]
+        return Tag(suffix=next((tag for tag, rx in _RE_CORE.items() if rx.match(value)), _STR))
 
 
 def _construct(node: ScalarNode) -> Any:
@@ -90,19 +83,19 @@ def _construct(node: ScalarNode) -> Any:
     return {_NULL: None, _BOOL: text.lower() == "true"}.get(tag, text)
 
 
-def _plain(data: Any, file: str, _stack: tuple[int, ...] = ()) -> Any:
+def _plain(data: Any, _stack: tuple[int, ...] = ()) -> Any:
     """Plain data of mappings, lists and tuples (shared values copied, recursive data refused)."""
     if isinstance(data, (Mapping, list, tuple)):
         if id(data) in _stack:
-            raise ConfigError("recursive data cannot be used as a configuration", path=file)
+            raise ConfigError("recursive data cannot be used as a configuration", path="<dump>")
         _stack = (*_stack, id(data))
         if not isinstance(data, Mapping):
-            return [_plain(v, file, _stack) for v in data]
-        return {_plain(k, file): _plain(v, file, _stack) for k, v in data.items()}
+            return [_plain(v, _stack) for v in data]
+        return {_plain(k): _plain(v, _stack) for k, v in data.items()}
     kind = next((t for t in (bool, int, float, str) if isinstance(data, t)), None)
     if data is not None and kind is None:
         message = f"cannot use a value of type {type(data).__name__} in a configuration (expected"
-        raise ConfigError(f"{message} null, bool, int, float, str, list or mapping)", path=file)
+        raise ConfigError(f"{message} null, bool, int, float, str, list or mapping)", path="<dump>")
     return data if kind is None else kind(data)  # IntEnum, str subclasses, ... as plain types
 
 
@@ -125,21 +118,18 @@ _PATH_TOKEN = re.compile(  # a key (first, or after a '.'), [index], ["double"] 
     r"""|"(?P<dq>(?:[^"\\]|\\.)*)"|'(?P<sq>[^']*)')\s*\]"""
 )
 _PATH_VALUE: dict[str, Any] = {"index": int, "dq": lambda text: re.sub(r"\\(.)", r"\1", text)}
+_PATH_HELP = "expected keys separated by '.', indices as [N], odd keys as [\"...\"]"
 
 
 def parse_key_path(text: str, *, origin: str | None = None) -> tuple[KeyPart, ...]:
     """Parse ``tasks[2].gain.scale`` (or ``a["x.y"]``) into ``("tasks", 2, "gain", "scale")``."""
     parts: list[KeyPart] = []
     text, pos = text.strip(), 0
-    if not text:
-        raise ConfigError("empty key path (expected e.g. simulation.dt)", path=origin)
-    while pos < len(text):
+    while pos < len(text) or not parts:  # at least one part
         match = _PATH_TOKEN.match(text, pos)
         if match is None:
-            message = f"malformed key path {text!r} at character {pos + 1} (expected keys separated"
-            raise ConfigError(
-                f"{message} by '.', indices as [N], odd keys as [\"...\"])", path=origin
-            )
+            message = f"malformed key path {text!r} at character {pos + 1} ({_PATH_HELP})"
+            raise ConfigError(message, path=origin)
         kind, pos = str(match.lastgroup), match.end()
         parts.append(_PATH_VALUE.get(kind, str)(match[kind]))
     return tuple(parts)
@@ -166,21 +156,6 @@ def did_you_mean(word: str, names: Sequence[str]) -> str | None:
     return ("did you mean " + " or ".join(repr(c) for c in close) + "?") if close else None
 
 
-def _suggest(key: Any, valid: Sequence[Any], *, limit: int = 20) -> str:
-    """``"; did you mean 'dt'? (valid keys: dt, duration)"`` for an unknown key."""
-    names = [str(v) for v in valid]
-    if not names:
-        return " (the mapping is empty)"
-    close = did_you_mean(str(key), names)
-    shown = ", ".join(names[:limit]) + (", ..." if len(names) > limit else "")
-    return (f"; {close}" if close else "") + f" (valid keys: {shown})"
-
-
-def _no_line(name: str) -> Any:
-    """The start mark of a value without source text (plain data, ``--set`` values)."""
-    return StreamMark(name, 0, None, None)  # type: ignore[arg-type]
-
-
 def _stamp(node: Any, mark: Any) -> Any:
     """``node`` with itself and everything under it located at ``mark``."""
     node.start_mark = mark
@@ -193,19 +168,6 @@ def _stamp(node: Any, mark: Any) -> Any:
 def _at(mark: Any) -> tuple[str, int | None, int | None]:
     """``(file, line, column)`` of a start mark, 1-based."""
     return mark.name, *((None, None) if mark.line is None else (mark.line + 1, mark.column + 1))
-
-
-def _pairs(node: MappingNode) -> dict[Any, tuple[ScalarNode, Any]]:
-    """``(key node, value node)`` by key (merges are flattened: the mapping's own keys win)."""
-    return {_construct(key): (key, value) for key, value in node.value}
-
-
-def _python(node: Any) -> Any:
-    if isinstance(node, MappingNode):
-        return {k: _python(v) for k, (_, v) in _pairs(node).items()}
-    if isinstance(node, SequenceNode):
-        return [_python(v) for v in node.value]
-    return _construct(node)
 
 
 def _short_tag(tag: str) -> str:
@@ -241,15 +203,6 @@ class Node:
         tag = _short_tag(value.tag) if explicit else None
         of_scalar = (value.tag == _NULL, value.style, tag, value.value) if scalar else _NO_SCALAR
         vars(self).update(zip(_DERIVED, (*_at(value.start_mark), *kinds, *of_scalar), strict=True))
-
-    @classmethod
-    def from_data(cls, data: Any, *, filename: str = "<data>") -> Node:
-        """Wrap plain Python data (no line numbers; errors name ``filename``)."""
-        if isinstance(data, Node):
-            return data
-        representer = _Representer()
-        representer.sort_base_mapping_type_on_output = False
-        return cls(_stamp(representer.represent_data(_plain(data, filename)), _no_line(filename)))
 
     @property
     def path(self) -> str:
@@ -291,9 +244,10 @@ class Node:
         return _construct(self._value)
 
     def _entries(self) -> dict[Any, tuple[ScalarNode, Any]]:
+        """``(key node, value node)`` by key (merges are flattened: the mapping's own keys win)."""
         if not self.is_mapping:
             raise self.error(f"expected a mapping, got {self.describe()}")
-        return _pairs(self._value)
+        return {_construct(key): (key, value) for key, value in self._value.value}
 
     def __getitem__(self, key: KeyPart) -> Node:
         if self.is_sequence and isinstance(key, int) and not isinstance(key, bool):
@@ -303,29 +257,33 @@ class Node:
             return Node(self._value.value[key], (*self.parts, key % n))
         entries = self._entries()
         if key not in entries:
-            raise self.error(f"missing key {key!r}{_suggest(key, list(entries))}")
+            names = [str(k) for k in entries]
+            close = did_you_mean(str(key), names)
+            shown = ", ".join(names[:20]) + (", ..." if len(names) > 20 else "")
+            valid = f" (valid keys: {shown})" if names else " (the mapping is empty)"
+            raise self.error(f"missing key {key!r}{f'; {close}' if close else ''}{valid}")
         return Node(entries[key][1], (*self.parts, key))
 
     def __contains__(self, key: object) -> bool:
-        return self.is_mapping and key in _pairs(self._value)
+        return self.is_mapping and key in self._entries()
 
     def __len__(self) -> int:
         if self.is_scalar:
             raise self.error(f"expected a mapping or a list, got {self.describe()}")
-        return len(_pairs(self._value) if self.is_mapping else self._value.value)
+        return len(self._entries() if self.is_mapping else self._value.value)
 
     def __iter__(self) -> Iterator[Any]:
         """Keys of a mapping, item nodes of a sequence (a scalar: an error, from ``len``)."""
-        return iter(
-            list(self._entries()) if self.is_mapping else map(self.__getitem__, range(len(self)))
-        )
+        return iter(self._entries()) if self.is_mapping else map(self.__getitem__, range(len(self)))
 
     def items(self) -> list[tuple[Any, Node]]:
         return [(k, Node(v, (*self.parts, k))) for k, (_, v) in self._entries().items()]
 
     def to_python(self) -> Any:
         """Plain data: ``dict`` / ``list`` / scalars; aliases become independent copies."""
-        return _python(self._value)
+        if self.is_mapping:
+            return {key: value.to_python() for key, value in self.items()}
+        return [item.to_python() for item in self] if self.is_sequence else self.scalar
 
     def describe(self) -> str:
         """A short description of the value, for messages: ``a mapping``, ``-3``, ``'off'``."""
@@ -361,10 +319,10 @@ class _Composer(Composer):
             parts.append(key)
         text = format_key_path((*parts, *extra))
         if len(text) > 120:  # keep both ends, cut between parts: a.b[0][0]...[0][0]
-            head, tail = text[:50], text[-50:]
-            head = head[: max(head.rfind("["), head.rfind("."), 1)]
-            tail = tail[min((i for i in (tail.find("["), tail.find(".")) if i >= 0), default=0) :]
-            text = head + "..." + tail
+            cuts = [match.start() for match in re.finditer(r"[.\[]", text)]
+            head = max([1, *(i for i in cuts if i < 50)])
+            tail = min((i for i in cuts if i >= len(text) - 50), default=len(text) - 50)
+            text = text[:head] + "..." + text[tail:]
         return text or None
 
     def fail(self, message: str, mark: Any, extra: tuple[KeyPart, ...] = ()) -> ConfigError:
@@ -386,34 +344,27 @@ class _Composer(Composer):
         if parent is not None:  # the key or item being read in the enclosing collection
             self.frames[-1][1] = _construct(index) if isinstance(index, ScalarNode) else index
         event = self.parser.peek_event()
-        if isinstance(event, AliasEvent):
-            node = self._alias(self.parser.get_event().anchor, event.start_mark)
-        else:
-            node = self._compose(parent, index, event)
+        node = self._alias(event) if isinstance(event, AliasEvent) else self._compose(event)
         if parent is not None:
             self.frames[-1][1] = index + 1 if isinstance(parent, SequenceNode) else None
         return node
 
-    def _compose(self, parent: Any, index: Any, event: Any) -> Any:
+    def _compose(self, event: Any) -> Any:
         kind = {SequenceStartEvent: "sequence", MappingStartEvent: "mapping"}.get(type(event))
         self._check_tag(event, kind or "scalar")
         self._count(1, event.start_mark)
-        if not kind:
-            node = super().compose_node(parent, index)
-            if event.tag == "!":  # the non-specific tag: a string (YAML 1.2, section 6.9.1)
-                node.ctag = _TAGS["str"]
-            self.sizes[id(node)] = (1, 0)
-            return node
-        if len(self.frames) >= self.max_depth:
+        if kind and len(self.frames) >= self.max_depth:
             message = f"collections nested deeper than the limit of {self.max_depth} levels"
             raise self.fail(message, event.start_mark)
-        self.frames.append([kind == "sequence", 0])
-        node = super().compose_node(parent, index)
+        self.frames.append([kind == "sequence", 0])  # a scalar's frame is never read
+        node = super().compose_node(None, None)  # ruamel's path resolvers (unused) need no index
         self.frames.pop()
-        children = node.value if kind == "sequence" else [v for _, v in node.value]
+        children = [v for _, v in node.value] if kind == "mapping" else node.value if kind else []
         sizes = [self.sizes[id(c)] for c in children]
-        depth = 1 + max((d for _, d in sizes), default=0)
+        depth = 1 + max((d for _, d in sizes), default=0) if kind else 0
         self.sizes[id(node)] = (1 + sum(n for n, _ in sizes), depth)
+        if event.tag == "!" and not kind:  # the non-specific tag: a string (YAML 1.2, 6.9.1)
+            node.ctag = Tag(suffix=_STR)
         if kind == "mapping":
             self._check_mapping(node)
         return node
@@ -442,7 +393,8 @@ class _Composer(Composer):
             message = f"the document has more than {self.max_nodes} nodes after alias expansion"
             raise self.fail(f"{message}{what} (alias bomb?); simplify it or raise max_nodes", mark)
 
-    def _alias(self, name: str, mark: Any) -> Any:
+    def _alias(self, event: Any) -> Any:
+        name, mark = self.parser.get_event().anchor, event.start_mark
         target = self.anchors.get(name)
         if target is None:
             raise self.fail(f"undefined alias *{name} (no anchor &{name} before it)", mark)
@@ -476,46 +428,11 @@ class _Composer(Composer):
         raise self.fail(f"tag {short} is not allowed: {why}; {_ALLOWED}", event.start_mark)
 
 
-def _line_column(before: str) -> dict[str, Any]:
-    """The 1-based ``line`` and ``column`` of the character after the text ``before``."""
-    lines = before.split("\n")
-    return {"line": len(lines), "column": len(lines[-1]) + 1}
-
-
 _SYNTAX_HINTS = {
     "'\\t'": " (YAML does not allow tabs for indentation: indent with spaces)",
     "mapping values are not allowed": " (a key indented deeper than the keys above it, or a "
     "': ' inside a plain value: fix the indentation or quote the value)",
 }
-
-
-def _parse(text: str, name: str, max_nodes: int, max_depth: int) -> Node:
-    yaml = YAML(typ="safe", pure=True)
-    yaml.Resolver, yaml.Composer = _Resolver, _Composer
-    yaml.dexik_limits = (max_nodes, max_depth)  # type: ignore[attr-defined]
-    stream = io.StringIO(text)
-    stream.name = name  # the file every start mark names
-    try:
-        root = yaml.compose(stream)
-    except YAMLError as exc:
-        if not (isinstance(exc, MarkedYAMLError) and exc.problem_mark is not None):
-            # ruamel's own first line, e.g. "unacceptable character #x0007: special characters..."
-            at = _line_column(text[: exc.position]) if isinstance(exc, ReaderError) else {}
-            first = (str(exc).strip().splitlines() or [repr(exc)])[0]
-            raise ConfigError(f"YAML syntax error: {first}", path=name, **at) from None
-        reason, key = str(exc.problem), yaml.composer.path(syntax=True)
-        if reason == "but found another document":  # ruamel's composer reads one document
-            reason = "expected a single YAML document, found a second one "
-            reason, key = reason + "(remove the '---' separator or split the file)", None
-        else:
-            reason += "".join(hint for cue, hint in _SYNTAX_HINTS.items() if cue in reason)
-            at = exc.context_mark
-            where = f" started at line {at.line + 1}, column {at.column + 1}" if at else ""
-            reason += f" ({exc.context}{where})" if exc.context else ""
-            reason = "YAML syntax error: " + reason.replace("\n", " ")
-        _, line, column = _at(exc.problem_mark)
-        raise ConfigError(reason, path=name, line=line, column=column, key=key) from None
-    return Node(ScalarNode(_NULL, "", StreamMark(name, 0, 0, 0)) if root is None else root)
 
 
 def load_yaml(
@@ -554,10 +471,36 @@ def load_yaml(
     try:
         text = data.decode("utf-8-sig")
     except UnicodeDecodeError as exc:
-        message = f"the file is not valid UTF-8 (byte 0x{data[exc.start]:02x})"
-        before = data[: exc.start].decode("utf-8-sig", errors="replace")
-        raise ConfigError(message, path=name, **_line_column(before)) from exc
-    return _parse(text, name, max_nodes, max_depth)
+        message = f"not valid UTF-8 (byte 0x{data[exc.start]:02x})"  # of the file or the text
+        before = data[: exc.start].decode("utf-8-sig", errors="replace").split("\n")
+        raise ConfigError(message, path=name, line=len(before), column=len(before[-1]) + 1) from exc
+    yaml = YAML(typ="safe", pure=True)
+    yaml.Resolver, yaml.Composer = _Resolver, _Composer
+    yaml.dexik_limits = (max_nodes, max_depth)  # type: ignore[attr-defined]
+    stream = io.StringIO(text)
+    stream.name = name  # the file every start mark names
+    try:
+        root = yaml.compose(stream)
+    except YAMLError as exc:
+        if not (isinstance(exc, MarkedYAMLError) and exc.problem_mark is not None):
+            # ruamel's own first line, e.g. "unacceptable character #x0007: special characters..."
+            before = text[: exc.position].split("\n") if isinstance(exc, ReaderError) else []
+            line, column = (len(before), len(before[-1]) + 1) if before else (None, None)
+            reason = "YAML syntax error: " + (str(exc).strip().splitlines() or [repr(exc)])[0]
+            raise ConfigError(reason, path=name, line=line, column=column) from None
+        reason, key = str(exc.problem), yaml.composer.path(syntax=True)
+        if reason == "but found another document":  # ruamel's composer reads one document
+            reason = "expected a single YAML document, found a second one "
+            reason, key = reason + "(remove the '---' separator or split the file)", None
+        else:
+            reason += "".join(hint for cue, hint in _SYNTAX_HINTS.items() if cue in reason)
+            at = exc.context_mark
+            where = f" started at line {at.line + 1}, column {at.column + 1}" if at else ""
+            reason += f" ({exc.context}{where})" if exc.context else ""
+            reason = "YAML syntax error: " + reason.replace("\n", " ")
+        _, line, column = _at(exc.problem_mark)
+        raise ConfigError(reason, path=name, line=line, column=column, key=key) from None
+    return Node(ScalarNode(_NULL, "", StreamMark(name, 0, 0, 0)) if root is None else root)
 
 
 def resolve_includes(node: Node, *, _chain: tuple[Path, ...] = ()) -> Node:
@@ -569,8 +512,7 @@ def resolve_includes(node: Node, *, _chain: tuple[Path, ...] = ()) -> Node:
     value, source = node[INCLUDE], Path(node.file)
     if not (value.is_scalar and isinstance(value.scalar, str) and value.scalar.strip()):
         raise value.error(f"expected a file name (relative to this file), got {value.describe()}")
-    path = Path(value.scalar).expanduser()
-    path = path if path.is_absolute() or not source.is_file() else source.parent / path
+    path = (source.parent if source.is_file() else Path()) / Path(value.scalar).expanduser()
     chain = _chain or (source.resolve(),)
     if path.resolve() in chain:
         names = " -> ".join(str(p) for p in (*chain, path))
@@ -596,54 +538,37 @@ def resolve_includes(node: Node, *, _chain: tuple[Path, ...] = ()) -> Node:
     return Node(merged)
 
 
-def _set_path(
-    node: Node, parts: tuple[KeyPart, ...], new: Any, origin: str, allow_new: bool
-) -> Any:
-    """The graph node of ``node`` with ``parts`` (relative to it) replaced by ``new``."""
+def _set_path(node: Node, parts: tuple[KeyPart, ...], new: Any, mark: Any, allow_new: bool) -> Any:
+    """The graph node of ``node`` with ``parts`` (relative to it) replaced by ``new``: new keys are
+    located at ``mark``; a missing key or index is an error at ``mark.name`` (the override)."""
     if not parts:
         return new
-    part, out, mark = parts[0], copy.copy(node._value), _no_line(origin)
-    if node.is_sequence and type(part) is int and -len(node) <= part < len(node):
-        out.value = [*out.value]
-        out.value[part] = _set_path(node[part], parts[1:], new, origin, allow_new)
-    elif node.is_mapping and part in node:
-        pairs = node._entries()
-        pairs[part] = (pairs[part][0], _set_path(node[part], parts[1:], new, origin, allow_new))
-        out.value = list(pairs.values())
-    elif node.is_mapping and allow_new and all(isinstance(p, str) for p in parts):
-        for name in reversed(parts[1:]):  # a new key, in new mappings for the rest of the path
-            new = MappingNode(_MAP, [(ScalarNode(_STR, name, mark), new)], mark)
+    part, out = parts[0], copy.copy(node._value)
+    if allow_new and node.is_mapping and isinstance(part, str) and part not in node:
+        empty = Node(MappingNode(_MAP, [], mark), (*node.parts, part))  # for the rest of the path
+        new = _set_path(empty, parts[1:], new, mark, allow_new)
         out.value = [*out.value, (ScalarNode(_STR, part, mark), new)]
+        return out
+    try:
+        child = node[part]
+    except ConfigError as exc:  # e.g. "x.yaml:2:3: simulation: missing key 'dtt'; did you ..."
+        raise ConfigError(str(exc), path=mark.name) from None
+    new = _set_path(child, parts[1:], new, mark, allow_new)
+    if node.is_sequence:
+        out.value = [*out.value]
+        out.value[part] = new
     else:
-        raise ConfigError(_cannot_set(node, part), path=origin)
+        pairs = node._entries()
+        pairs[part] = (pairs[part][0], new)
+        out.value = list(pairs.values())
     return out
 
 
-def _cannot_set(node: Node, part: KeyPart) -> str:
-    """Why the key or index ``part`` of ``node`` cannot be set, with what can."""
-    here = (node.path or "the top level") + (f" (at {node.location()})" if node.line else "")
-    if node.is_mapping:
-        what = f"index [{part}]" if isinstance(part, int) else f"key {part!r}"
-        return f"unknown {what} in {here}{_suggest(part, list(node))}"
-    if not node.is_sequence:
-        single = f"it is a single value ({node.describe()}), not a mapping or a list"
-        return f"cannot go into {here}: {single}"
-    n = len(node)
-    if type(part) is not int:
-        index = format_key_path((*node.parts, 0))
-        return f"{here} is a list of {n} items: use an index such as {index}, not the key {part!r}"
-    valid = f"valid indices: 0..{n - 1}" if n else "the list is empty"
-    return f"index [{part}] out of range in {here}: {n} items ({valid})"
-
-
-def apply_overrides(node_or_data: Any, overrides: Iterable[str], *, allow_new: bool = False) -> Any:
-    """The configuration with ``--set KEY=VALUE`` overrides: ``KEY`` a key path (``a[1].b``,
-    ``a["odd.key"]``), ``VALUE`` one YAML scalar or flow collection that replaces the subtree.
-    Unknown keys and indices are errors naming the valid ones (``allow_new`` creates missing keys).
-    A :class:`Node` gives a new one whose new values are located at ``--set KEY=VALUE``; plain data
-    gives plain data."""
-    as_node = isinstance(node_or_data, Node)
-    root = node_or_data if as_node else Node.from_data(node_or_data)
+def apply_overrides(root: Node, overrides: Iterable[str], *, allow_new: bool = False) -> Node:
+    """The document with ``--set KEY=VALUE`` overrides: ``KEY`` a key path (``a[1].b``,
+    ``a["odd.key"]``), ``VALUE`` one YAML scalar or flow collection that replaces the subtree,
+    located at ``--set KEY=VALUE``. Unknown keys and indices are errors naming the valid ones
+    (``allow_new`` creates missing keys)."""
     for item in [overrides] if isinstance(overrides, str) else overrides:
         origin = f"--set {item}"
         key_text, sep, value_text = item.partition("=")
@@ -652,7 +577,7 @@ def apply_overrides(node_or_data: Any, overrides: Iterable[str], *, allow_new: b
             raise ConfigError(message, path=origin)
         parts = parse_key_path(key_text, origin=origin)
         try:
-            value = _parse(value_text, origin, MAX_NODES, MAX_DEPTH)
+            value = load_yaml(value_text.encode("utf-8", "surrogatepass"), filename=origin)
         except ConfigError as exc:
             where = f" at character {exc.column} of the value" if exc.column is not None else ""
             raise ConfigError(f"{exc.reason}{where}", path=origin) from None
@@ -660,17 +585,14 @@ def apply_overrides(node_or_data: Any, overrides: Iterable[str], *, allow_new: b
             message = f"the value {value_text.strip()!r} must be a single YAML value or a flow "
             message += "collection ([a, b] or {k: v}); quote it to pass a string"
             raise ConfigError(message, path=origin)
-        new = _stamp(value._value, _no_line(origin))
-        root = Node(_set_path(root, parts, new, origin, allow_new), root.parts)
-        logger.debug("override %s applied", item)
-    return root if as_node else root.to_python()
+        mark = StreamMark(origin, 0, None, None)  # type: ignore[arg-type]  # no line: not a file
+        root = Node(_set_path(root, parts, _stamp(value._value, mark), mark, allow_new), root.parts)
+    return root
 
 
 class _Representer(SafeRepresenter):
-    """Plain data only, keys in order, block mappings, flow lists of scalars, no anchors."""
-
-    def ignore_aliases(self, data: Any) -> bool:
-        return True
+    """Plain data only (from :func:`_plain`: no shared values, so no anchors), keys in order,
+    block mappings (lists are flow lists if all their items are plain scalars)."""
 
     def represent_plain_str(self, data: str) -> Any:  # quoted if a YAML 1.1 reader misreads it
         style = "'" if _NOT_STR_IN_YAML11.match(data) else None
@@ -683,26 +605,21 @@ class _Representer(SafeRepresenter):
             node.value = node.value.replace("e", ".0e", 1)
         return node
 
-    def represent_plain_list(self, data: list[Any]) -> Any:
-        flat = all(v is None or isinstance(v, (bool, int, float)) for v in data)
-        return self.represent_sequence(_SEQ, data, flow_style=bool(data) and flat)
-
 
 _Representer.add_representer(str, _Representer.represent_plain_str)
 _Representer.add_representer(float, _Representer.represent_plain_float)
-_Representer.add_representer(list, _Representer.represent_plain_list)
 _Representer.add_representer(dict, lambda r, d: r.represent_mapping(_MAP, d, flow_style=False))
 
 
 def dump_yaml(data: Any, *, sort_keys: bool = False) -> str:
     """Plain data (or a :class:`Node`) as YAML text that a YAML 1.2 or 1.1 reader reads back to
-    equal data: keys in order (or sorted), block mappings, flow lists of numbers, ambiguous strings
+    equal data: keys in order (or sorted), block mappings, flow lists of scalars, ambiguous strings
     quoted (``'off'``, ``'1e-6'``), floats with a decimal point (``1.0e-06``, ``.nan``)."""
-    plain = _plain(data.to_python() if isinstance(data, Node) else data, "<dump>")
+    plain = _plain(data.to_python() if isinstance(data, Node) else data)
     yaml = YAML(typ="safe", pure=True)
     yaml.Representer, yaml.Resolver = _Representer, _Resolver
     yaml.representer.sort_base_mapping_type_on_output = sort_keys
-    yaml.default_flow_style, yaml.allow_unicode, yaml.width = False, True, 4096
+    yaml.default_flow_style, yaml.allow_unicode, yaml.width = None, True, 4096
     yaml.indent(mapping=2, sequence=4, offset=2)
     stream = io.StringIO()
     yaml.dump(plain, stream)
