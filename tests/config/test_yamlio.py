@@ -404,7 +404,11 @@ OVERRIDE_ERRORS = [
         "tasks[2].name=x",
         "--set tasks[2].name=x: x.yaml:7:3: tasks: index 2 out of range for a list of 2 items",
     ),
-    ("tasks.name=x", "--set tasks.name=x: x.yaml:7:3: tasks: expected a mapping, got a list of 2"),
+    (
+        "tasks.name=x",
+        "--set tasks.name=x: x.yaml:7:3: tasks: expected a mapping, got a list of 2 items; use an "
+        "index such as tasks[0]",
+    ),
     ("simulation.dt.x=1", "--set simulation.dt.x=1: x.yaml:2:7: simulation.dt: expected a mapping"),
     ("simulation.dt", "--set simulation.dt: expected KEY=VALUE"),
     ("simulation.dt=a: b", "must be a single YAML value or a flow collection"),

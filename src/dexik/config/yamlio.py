@@ -552,7 +552,9 @@ def _set_path(node: Node, parts: tuple[KeyPart, ...], new: Any, mark: Any, allow
     try:
         child = node[part]
     except ConfigError as exc:  # e.g. "x.yaml:2:3: simulation: missing key 'dtt'; did you ..."
-        raise ConfigError(str(exc), path=mark.name) from None
+        into_list = node.is_sequence and isinstance(part, str)
+        hint = f"; use an index such as {format_key_path((*node.parts, 0))}" if into_list else ""
+        raise ConfigError(f"{exc}{hint}", path=mark.name) from None
     new = _set_path(child, parts[1:], new, mark, allow_new)
     if node.is_sequence:
         out.value = [*out.value]
