@@ -44,8 +44,8 @@ def _load(config: str, *overrides: str):  # type: ignore[no-untyped-def]
     return exp
 
 
-def _run(exp, ctrl: Controller) -> TimeHistory:  # type: ignore[no-untyped-def]
-    return simulate(ctrl, exp.x0, duration=exp.duration, dt=exp.dt, signals=exp.signals)
+def _run(exp, ctrl: Controller, **options) -> TimeHistory:  # type: ignore[no-untyped-def]
+    return simulate(ctrl, exp.x0, duration=exp.duration, dt=exp.dt, signals=exp.signals, **options)
 
 
 def _counting(monkeypatch: pytest.MonkeyPatch) -> dict[str, int]:
@@ -89,13 +89,8 @@ def test_a_declined_step_takes_the_python_path_as_in_the_general_loop(
     decline_at(monkeypatch, CompiledGraspStep, 0.3)
     exp = _load(SPHERE, "simulation.duration=0.6")
     reasons: list[str] = []
-    fast = simulate(
-        exp.controller,
-        exp.x0,
-        duration=exp.duration,
-        dt=exp.dt,
-        signals=exp.signals,
-        on_row=lambda rec, k: reasons.append(exp.controller.fused_reason),
+    fast = _run(
+        exp, exp.controller, on_row=lambda rec, k: reasons.append(exp.controller.fused_reason)
     )
     assert fast.failure is None
     # the reason names the declined step and is cleared once the core steps again
