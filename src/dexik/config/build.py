@@ -46,7 +46,8 @@ FREE = (-math.inf, math.inf)
 
 def _error_at(node: Node, at: tuple[str | int, ...], message: str, alias: Alias) -> ConfigError:
     """A ConfigError at the key path ``at`` under ``node`` (the ``at`` of a library error, its
-    parts renamed to the file's by ``alias``), as deep as the file has it (a default: its section)."""
+    parts renamed to the file's by ``alias``), as deep as the file has it (a default: at its
+    section)."""
     parts = [q for k, part in enumerate(at) for q in alias.get((k, part), (part,))]
     for k, part in enumerate(parts):
         if node.is_mapping and (k == len(parts) - 1 or part not in node):

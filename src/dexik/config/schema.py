@@ -62,9 +62,11 @@ class Invalid(ValueError):  # noqa: N818 - reads naturally in checks: raise Inva
 
 _YAML11_TRUE, _YAML11_FALSE = {"yes", "on", "y"}, {"no", "off", "n"}
 _INF_NAN = {"inf", "+inf", "-inf", "infinity", "+infinity", "-infinity", "nan"}
-_YAML11_NUMBERS = {
-    r"(?=.*_)[-+]?[0-9][0-9_]*(\.[0-9_]*)?([eE][-+]?[0-9]+)?": "YAML 1.2 has no '_' digit separators, YAML 1.1 had; write the digits only",
-    r"[-+]?[0-9]+(:[0-5]?[0-9])+(\.[0-9]*)?": "YAML 1.1 read this as a base-60 number; YAML 1.2 reads a string",
+_YAML11_NUMBERS = {  # spellings YAML 1.1 read as numbers, and what to write instead
+    r"(?=.*_)[-+]?[0-9][0-9_]*(\.[0-9_]*)?([eE][-+]?[0-9]+)?": "YAML 1.2 has no '_' digit "
+    "separators, YAML 1.1 had; write the digits only",
+    r"[-+]?[0-9]+(:[0-5]?[0-9])+(\.[0-9]*)?": "YAML 1.1 read this as a base-60 number; YAML 1.2 "
+    "reads a string",
     r"[-+]?0b[01_]+": "0b binary numbers are YAML 1.1; write a decimal or 0x hexadecimal number",
 }
 
@@ -212,7 +214,8 @@ class Number(Leaf):
         try:
             x = evaluate(value) if isinstance(value, str) else value
         except ExpressionError as exc:
-            message = f"expected {self.expected()} or an arithmetic expression such as 'pi/2 - 0.1', got {value!r}"
+            arithmetic = "or an arithmetic expression such as 'pi/2 - 0.1'"
+            message = f"expected {self.expected()} {arithmetic}, got {value!r}"
             hint = functools.partial(string_hint, target="number")
             raise Invalid(message, hint=hint, detail=f": {exc}") from None
         if not self.finite and isinstance(x, float) and math.isnan(x):

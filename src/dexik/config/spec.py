@@ -446,7 +446,8 @@ class Threshold(Section):
         above = self.direction == "above"
         if self.off is not None and (self.off > self.on if above else self.off < self.on):
             relation = "<=" if above else ">="
-            message = f"off {self.off:g} must be {relation} on {self.on:g} with direction {self.direction!r}"
+            message = f"off {self.off:g} must be {relation} on {self.on:g}"
+            message += f" with direction {self.direction!r}"
             raise Invalid(message, at="off")
         return self
 

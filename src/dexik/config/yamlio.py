@@ -1,4 +1,5 @@
-"""Safe YAML 1.2 loading on ruamel.yaml: exact locations, limits, includes, --set overrides, dumping.
+"""Safe YAML 1.2 loading on ruamel.yaml: exact locations, limits, includes, ``--set`` overrides
+and dumping.
 
 ruamel.yaml composes one document into its representation graph (nodes with tag, style and a
 start mark: file, line, column); nothing is constructed, and :class:`Node` is a read-only located
@@ -46,7 +47,7 @@ _CORE = "tag:yaml.org,2002:"
 _STR, _INT, _FLOAT, _BOOL, _NULL, _MAP, _SEQ, _MERGE = (
     _CORE + name for name in ("str", "int", "float", "bool", "null", "map", "seq", "merge")
 )
-_CORE_SCHEMA = {  # the YAML 1.2 core schema (YAML 1.2.2, section 10.3.2), in the order of resolution
+_CORE_SCHEMA = {  # the YAML 1.2 core schema (YAML 1.2.2, section 10.3.2), in resolution order
     "null": r"~|null|Null|NULL|",
     "bool": r"true|True|TRUE|false|False|FALSE",
     "int": r"[-+]?[0-9]+|0o[0-7]+|0x[0-9a-fA-F]+",
