@@ -13,6 +13,7 @@
 #include <stdexcept>
 #include <string>
 
+#include "bound_advance.hpp"
 #include "grasp_step.hpp"
 #include "spatial_grasp.hpp"
 
@@ -147,38 +148,16 @@ struct PyGraspStep {
                           out.data());
     }
 
-    // step() and, on success, the explicit Euler update x_next = x + dt v (dexik.simulate's
-    // per-run loop, as PyStepPlan::advance of module.cpp), with the trajectory sample as 18
-    // numbers (p, R_d row-major, v, omega) and the threshold states and the output buffer
-    // bound once (bind()): 0 declined (reason()), 1 done, 2 done but x_next has a non-finite
-    // entry
-    void bind(I8Vec states, DOut out) {
-        if (static_cast<int>(states.shape(0)) != plan->n_tasks())
-            throw std::invalid_argument("states: one per task");
-        if (out.shape(0) != plan->layout().size) throw std::invalid_argument("out: wrong size");
-        bound_states = states;
-        bound_out = out;
-        bound = true;
-    }
+    // dexik.simulate's per-run loop (bound_advance.hpp), the trajectory sample as 18 numbers
+    // (p, R_d row-major, v, omega)
+    void bind(I8Vec states, DOut out) { loop.bind(*plan, states, out); }
 
     int advance(const CVec& x, const std::array<double, 18>& sample, double dt, bool commit,
                 DOut x_next) {
-        const int nv = plan->n_variables();
-        if (static_cast<int>(x.shape(0)) != nv || static_cast<int>(x_next.shape(0)) != nv)
-            throw std::invalid_argument("x, x_next: wrong number of variables");
-        if (!bound) throw std::invalid_argument("advance: bind() first");
-        double* out = bound_out.data();
-        if (!plan->step(x.data(), sample.data(), sample.data() + 12, dt, commit,
-                        bound_states.data(), out))
-            return 0;
-        const bool finite =
-            dexik::euler_update(x.data(), out + plan->layout().velocity, dt, nv, x_next.data());
-        return finite ? 1 : 2;
+        return loop.advance(*plan, x, sample.data(), sample.data() + 12, dt, commit, x_next);
     }
 
-    I8Vec bound_states;
-    DOut bound_out;
-    bool bound = false;
+    dexik_py::BoundAdvance<dexik::GraspStepPlan> loop;
 };
 
 }  // namespace

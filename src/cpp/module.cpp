@@ -12,6 +12,7 @@
 #include "cascade.hpp"
 #include "csv_format.hpp"
 #include "planar.hpp"
+#include "bound_advance.hpp"
 #include "step_plan.hpp"
 
 namespace nb = nanobind;
@@ -339,37 +340,17 @@ struct PyStepPlan {
                           out.data());
     }
 
-    // step() and, on success, the explicit Euler update x_next = x + dt v (dexik.simulate's
-    // per-run loop), with the trajectory sample as six numbers and the threshold states and the
-    // output buffer bound once (bind()): 0 declined (reason()), 1 done, 2 done but x_next has a
-    // non-finite entry
-    void bind(I8Vec states, OutBuf out) {
-        if (static_cast<int>(states.shape(0)) != plan->n_tasks())
-            throw std::invalid_argument("states: one per task");
-        if (out.shape(0) != plan->layout().size) throw std::invalid_argument("out: wrong size");
-        bound_states = states;
-        bound_out = out;
-        bound = true;
-    }
+    // dexik.simulate's per-run loop (bound_advance.hpp), the trajectory sample as six numbers
+    void bind(I8Vec states, OutBuf out) { loop.bind(*plan, states, out); }
 
     int advance(const CVec& x, double px, double py, double phi, double vx, double vy,
                 double omega, double dt, bool commit, OutBuf x_next) {
-        const int nv = plan->n_variables();
-        if (static_cast<int>(x.shape(0)) != nv || static_cast<int>(x_next.shape(0)) != nv)
-            throw std::invalid_argument("x, x_next: wrong number of variables");
-        if (!bound) throw std::invalid_argument("advance: bind() first");
         const double pose_d[3] = {px, py, phi};
         const double v_d[3] = {vx, vy, omega};
-        double* out = bound_out.data();
-        if (!plan->step(x.data(), pose_d, v_d, dt, commit, bound_states.data(), out)) return 0;
-        const bool finite =
-            dexik::euler_update(x.data(), out + plan->layout().velocity, dt, nv, x_next.data());
-        return finite ? 1 : 2;
+        return loop.advance(*plan, x, pose_d, v_d, dt, commit, x_next);
     }
 
-    I8Vec bound_states;
-    OutBuf bound_out;
-    bool bound = false;
+    dexik_py::BoundAdvance<dexik::StepPlan> loop;
 };
 
 }  // namespace
