@@ -102,3 +102,23 @@ def decline_at(monkeypatch: Any, cls: type, t_decline: float) -> None:
 
     monkeypatch.setattr(cls, "advance", advance)
     monkeypatch.setattr(cls, "step", step)
+
+
+def assert_advance_is_step(fused: Any, h: TimeHistory, dt: float) -> None:
+    """At every 7th state of the run ``h`` (taken by ``fused``'s per-run loop): ``advance`` is
+    ``step`` then ``x + dt v`` to the bit, its buffer reads as the step's result, and its
+    ``x_next`` is the run's next state."""
+    for k in range(0, h.steps - 1, 7):
+        x, t = h.states[k], float(h.time[k])
+        res = fused.step(x, t, dt, False)
+        assert res is not None
+        x_next = np.empty_like(x)
+        assert fused.advance(x, t, dt, False, x_next) == 1
+        np.testing.assert_array_equal(x_next, x + dt * res.velocity, strict=True)
+        out = fused.last_out.copy()
+        head = fused.header(out)
+        assert head[:6] == res._head[:6]  # the build and solve seconds aside
+        again = fused._result(out, head)
+        assert again.levels == res.levels and again.status == res.status
+        assert fused.record_values(out) == res.record_values()
+        np.testing.assert_array_equal(x_next, h.states[k + 1])

@@ -21,7 +21,7 @@ from dexik.tasks.activation import Ramp, Threshold
 from dexik.tasks.joint_limit import JointLimitTask
 from dexik.tasks.object_pose import ObjectPoseTask
 from dexik.trajectory import Arc, Line, Pause, Trajectory
-from step_compare import assert_same_history, decline_at, general_loop
+from step_compare import assert_advance_is_step, assert_same_history, decline_at, general_loop
 
 pytestmark = pytest.mark.skipif(not compiled.available(), reason="dexik._core is not built")
 
@@ -160,20 +160,7 @@ def test_advance_is_step_then_euler_to_the_bit() -> None:
     h = simulate(ctrl, exp.x0, duration=2.0, dt=0.01, signals=exp.signals)
     fused = ctrl._fused
     assert type(fused) is FusedStep
-    for k in range(0, h.steps - 1, 7):
-        x, t = h.states[k], float(h.time[k])
-        res = fused.step(x, t, 0.01, False)
-        assert res is not None
-        x_next = np.empty_like(x)
-        assert fused.advance(x, t, 0.01, False, x_next) == 1
-        np.testing.assert_array_equal(x_next, x + 0.01 * res.velocity, strict=True)
-        out = fused.last_out.copy()
-        head = fused.header(out)
-        assert head[:6] == res._head[:6]  # the build and solve seconds aside
-        again = fused._result(out, head)
-        assert again.levels == res.levels and again.status == res.status
-        assert fused.record_values(out) == res.record_values()
-        np.testing.assert_array_equal(x_next, h.states[k + 1])
+    assert_advance_is_step(fused, h, 0.01)
 
 
 def test_planar_sample_is_sample_planar_to_the_bit() -> None:

@@ -23,7 +23,13 @@ from dexik.spatial import axis_angle_matrix
 from dexik.tasks.object_pose import ObjectPoseTask
 from dexik.trajectory import Arc, InterpolatedOrientation, Line, Pause, Trajectory
 from kin_helpers import has_robot_data
-from step_compare import assert_same_history, decline_at, general_loop, history_columns
+from step_compare import (
+    assert_advance_is_step,
+    assert_same_history,
+    decline_at,
+    general_loop,
+    history_columns,
+)
 
 pytestmark = pytest.mark.skipif(not compiled.available(), reason="dexik._core is not built")
 ROOT = Path(__file__).resolve().parents[2]
@@ -175,20 +181,7 @@ def test_advance_is_step_then_euler_to_the_bit() -> None:
     fused = ctrl._fused
     assert type(fused) is CompiledGraspStep
     dt = exp.dt
-    for k in range(0, h.steps - 1, 7):
-        x, t = h.states[k], float(h.time[k])
-        res = fused.step(x, t, dt, False)
-        assert res is not None
-        x_next = np.empty_like(x)
-        assert fused.advance(x, t, dt, False, x_next) == 1
-        np.testing.assert_array_equal(x_next, x + dt * res.velocity, strict=True)
-        out = fused.last_out.copy()
-        head = fused.header(out)
-        assert head[:6] == res._head[:6]  # the build and solve seconds aside
-        again = fused._result(out, head)
-        assert again.levels == res.levels and again.status == res.status
-        assert fused.record_values(out) == res.record_values()
-        np.testing.assert_array_equal(x_next, h.states[k + 1])
+    assert_advance_is_step(fused, h, dt)
 
 
 def _spatial_trajectories() -> list[Trajectory]:
